@@ -1,0 +1,1 @@
+"""Sampled risk maps, global minimum-risk planner, local risk-cost planner with probabilistic field of view."""

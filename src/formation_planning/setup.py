@@ -1,0 +1,29 @@
+"""Package setup for formation_planning (ament_python)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'formation_planning'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.yaml')),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Formation developers',
+    maintainer_email='formation@example.com',
+    description='Sampled risk maps, global minimum-risk planner, local risk-cost planner with probabilistic field of view.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""ROS-agnostic core of formation_sim: numpy/scipy only, importable without rclpy."""

@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# colcon test (package tests) then the workspace tests in tests/.
+# Fails on any failure and on zero tests executed.
+set -uo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+# A domain of our own for this run, so parallel runs don't cross-talk
+# (workspace tests pick one per test on top of this).
+export ROS_DOMAIN_ID=$(( 100 + ($$ % 60) ))
+export PYTHONDONTWRITEBYTECODE=1
+export MPLBACKEND=Agg
+
+colcon test --event-handlers console_cohesion+ summary+ --return-code-on-test-failure \
+  2>&1 | grep -v "doesn't contain any 'local_setup"
+colcon_rc=${PIPESTATUS[0]}
+summary="$(colcon test-result --verbose 2>&1)"
+result_rc=$?
+echo "$summary"
+total=$(echo "$summary" | sed -n 's/^Summary: \([0-9]*\) tests.*/\1/p' | tail -n 1)
+if [[ "$colcon_rc" -ne 0 || "$result_rc" -ne 0 ]]; then
+  echo "colcon test failed (colcon test rc=$colcon_rc, test-result rc=$result_rc)" >&2
+  exit 1
+fi
+if [[ -z "$total" || "$total" -eq 0 ]]; then
+  echo "colcon test executed no tests" >&2
+  exit 1
+fi
+
+python -m pytest tests -p no:cacheprovider --strict-markers -ra
+rc=$?
+if [[ "$rc" -eq 5 ]]; then
+  echo "workspace tests: none collected" >&2
+  exit 1
+fi
+exit "$rc"
