@@ -104,3 +104,21 @@ def validate_stochastic_map(stochastic_map: StochasticMap) -> None:
         raise ValueError('map joint covariance is not symmetric')
     if np.linalg.eigvalsh(0.5 * (cov + cov.T)).min() < -1e-12 * max(1.0, np.abs(cov).max()):
         raise ValueError('map joint covariance is not positive semi-definite')
+
+
+def save_map_npz(path: str, stochastic_map: StochasticMap, seed: int, source: str) -> None:
+    """Save a stochastic map (and its provenance) to a compressed .npz file."""
+    f = stochastic_map.features
+    np.savez_compressed(path, types=f.types, params=f.params, covariances=f.covariances,
+                        endpoints=f.endpoints, ids=f.ids, joint_covariance=stochastic_map.joint_covariance,
+                        seed=np.int64(seed), source=np.str_(source))
+
+
+def load_map_npz(path: str) -> tuple[StochasticMap, int, str]:
+    """Load and validate a map saved by save_map_npz; return (map, seed, source)."""
+    with np.load(path, allow_pickle=False) as data:
+        features = FeatureSet(data['types'], data['params'], data['covariances'], data['endpoints'], data['ids'])
+        result = StochasticMap(features, data['joint_covariance'])
+        seed, source = int(data['seed']), str(data['source'])
+    validate_stochastic_map(result)
+    return result, seed, source
