@@ -24,6 +24,8 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'leader = formation_control.leader_node:main',
+            'follower = formation_control.follower_node:main',
         ],
     },
 )

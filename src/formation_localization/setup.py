@@ -24,6 +24,10 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'observer = formation_localization.observer_node:main',
+            'md_ekf = formation_localization.md_ekf_node:main',
+            'consistency = formation_localization.consistency:main',
+            'benchmark_update = formation_localization.benchmark_update:main',
         ],
     },
 )

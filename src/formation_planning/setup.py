@@ -24,6 +24,11 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'risk_map = formation_planning.risk_map_node:main',
+            'global_planner = formation_planning.global_planner_node:main',
+            'local_planner = formation_planning.local_planner_node:main',
+            'benchmark = formation_planning.benchmark:main',
+            'figures = formation_planning.figures:main',
         ],
     },
 )

@@ -14,6 +14,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/launch', glob('launch/*.launch.yaml')),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/worlds', glob('worlds/*.yaml')),
+        ('share/' + package_name + '/maps', glob('maps/*.npz')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -24,6 +26,10 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'sim = formation_sim.sim_node:main',
+            'map_server = formation_sim.map_server_node:main',
+            'build_prior_map = formation_sim.build_prior_map:main',
+            'benchmark_scan = formation_sim.benchmark_scan:main',
         ],
     },
 )
