@@ -1,0 +1,60 @@
+"""Mission evaluation from ground truth: NEES, errors, clearance, shape error.
+
+Evaluation only: these functions compare the leader's published estimate with
+the simulator's ground truth, which nothing in localization, planning or
+control may see.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import chi2
+
+from formation_control.core import formation_model, se2
+
+
+def leader_centric_error(estimate: np.ndarray, true_poses: np.ndarray) -> np.ndarray:
+    """Return estimate − truth (3m,) in leader-centric coordinates, headings wrapped."""
+    truth, _ = formation_model.leader_centric_from_absolute(true_poses)
+    error = np.asarray(estimate, dtype=float) - truth
+    error[2::3] = se2.wrap_angle(error[2::3])
+    return error
+
+
+def nees(error: np.ndarray, covariance: np.ndarray) -> float:
+    """Return the normalised estimation error squared eᵀ P⁻¹ e (chi-square with len(e) dof)."""
+    error = np.asarray(error, dtype=float)
+    return float(error @ np.linalg.solve(np.asarray(covariance, dtype=float), error))
+
+
+def chi2_bounds(dof: int, runs: int = 1, confidence: float = 0.95) -> tuple[float, float]:
+    """Return two-sided bounds on the average NEES of `runs` runs of dimension `dof`."""
+    tail = 0.5 * (1.0 - confidence)
+    return (float(chi2.ppf(tail, dof * runs) / runs), float(chi2.ppf(1.0 - tail, dof * runs) / runs))
+
+
+def shape_error(true_poses: np.ndarray, slot_offsets: np.ndarray) -> float:
+    """Return the RMS distance [m] of followers from their formation slots in the leader frame."""
+    poses = np.asarray(true_poses, dtype=float).reshape(-1, 3)
+    if len(poses) < 2:
+        return 0.0
+    relative = se2.relative(poses[0], poses[1:])[:, :2]
+    return float(np.sqrt(np.mean(np.sum((relative - np.asarray(slot_offsets)[: len(relative)]) ** 2, axis=1))))
+
+
+def path_length(points: np.ndarray) -> float:
+    """Return the length [m] of a polyline (n, 2)."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    return float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1))) if len(points) > 1 else 0.0
+
+
+def points_to_segments_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Return, for each point (n, 2), its distance [m] to the nearest segment (k, 4)."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    segments = np.asarray(segments, dtype=float).reshape(-1, 4)
+    if len(segments) == 0:
+        return np.full(len(points), np.inf)
+    a, b = segments[None, :, :2], segments[None, :, 2:]
+    ab = b - a
+    t = np.clip(np.sum((points[:, None] - a) * ab, axis=2) / np.maximum(np.sum(ab * ab, axis=2), 1e-12), 0.0, 1.0)
+    nearest = a + t[..., None] * ab
+    return np.min(np.linalg.norm(points[:, None] - nearest, axis=2), axis=1)

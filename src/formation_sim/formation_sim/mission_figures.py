@@ -1,0 +1,80 @@
+"""PNG figures of one mission run (matplotlib, Agg backend)."""
+from __future__ import annotations
+
+import pathlib
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+ROBOT_COLOURS = ['tab:green', 'tab:blue', 'tab:orange', 'tab:purple', 'tab:brown']
+
+
+def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_path: np.ndarray,
+                  local_paths: list, replan_points: list, samples: list, nees_upper: float, dof: int,
+                  risk: tuple[np.ndarray, tuple[float, float, float]] | None = None) -> list[pathlib.Path]:
+    """Write trajectories.png, nees.png, errors.png and shape_error.png; return their paths."""
+    out_dir = pathlib.Path(out_dir)
+    written = []
+    fig, ax = plt.subplots(figsize=(9, 7))
+    if risk is not None:
+        grid, (x0, y0, res) = risk
+        h, w = grid.shape
+        ax.imshow(grid, origin='lower', extent=(x0, x0 + w * res, y0, y0 + h * res), cmap='Greys', vmin=0, vmax=0.3)
+    for seg in world.segments():
+        ax.plot([seg[0], seg[2]], [seg[1], seg[3]], color='k', lw=1.0)
+    for i, (robot, traj) in enumerate(trajectories.items()):
+        traj = np.asarray(traj).reshape(-1, 2)
+        if len(traj):
+            ax.plot(traj[:, 0], traj[:, 1], color=ROBOT_COLOURS[i % len(ROBOT_COLOURS)], lw=1.2, label=robot)
+    for path in local_paths[:: max(1, len(local_paths) // 20)]:
+        if len(path):
+            ax.plot(path[:, 0], path[:, 1], color='tab:red', lw=0.6, alpha=0.5)
+    if len(global_path):
+        ax.plot(global_path[:, 0], global_path[:, 1], '--', color='tab:cyan', lw=1.5, label='global path')
+    if replan_points:
+        pts = np.asarray(replan_points)
+        ax.plot(pts[:, 0], pts[:, 1], 'rx', ms=10, mew=2, label='replanning')
+    ax.plot(*world.goal, 'r*', ms=14, label='goal')
+    ax.set_aspect('equal')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.legend(loc='best', fontsize=8)
+    ax.set_title('Trajectories, global path (dashed) and local paths (red)')
+    written.append(_save(fig, out_dir / 'trajectories.png'))
+    if samples:
+        t = np.array([s['t'] for s in samples])
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        ax.plot(t, [s['nees'] / dof for s in samples], lw=1, label='NEES / dim')
+        ax.axhline(nees_upper / dof, color='r', ls='--', label='95 % upper bound / dim')
+        ax.set_xlabel('sim time [s]')
+        ax.set_ylabel('consistency ratio')
+        ax.set_yscale('log')
+        ax.legend()
+        written.append(_save(fig, out_dir / 'nees.png'))
+        err = np.array([s['err1'] for s in samples])
+        sig = np.array([s['sigma1'] for s in samples])
+        fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+        for k, (ax, name) in enumerate(zip(axes, ['x [m]', 'y [m]', 'θ [rad]'])):
+            ax.plot(t, err[:, k], lw=1)
+            ax.plot(t, 2 * sig[:, k], 'r', lw=0.8)
+            ax.plot(t, -2 * sig[:, k], 'r', lw=0.8)
+            ax.set_ylabel(name)
+        axes[0].set_title('robot1 absolute pose error with 2σ bounds')
+        axes[-1].set_xlabel('sim time [s]')
+        written.append(_save(fig, out_dir / 'errors.png'))
+        fig, ax = plt.subplots(figsize=(8, 3))
+        ax.plot(t, [s['shape'] for s in samples], lw=1)
+        ax.set_xlabel('sim time [s]')
+        ax.set_ylabel('shape error [m]')
+        written.append(_save(fig, out_dir / 'shape_error.png'))
+    return written
+
+
+def _save(fig, path: pathlib.Path) -> pathlib.Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
