@@ -100,3 +100,33 @@ def run(cmd: list[str], env: dict[str, str], timeout: float = 60.0, **kwargs) ->
         out, err = proc.communicate()
         raise AssertionError(f'{cmd} timed out after {timeout} s\nstdout:\n{out}\nstderr:\n{err}')
     return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
+
+@pytest.fixture
+def fixture_package_env(ros_env: dict[str, str], tmp_path: pathlib.Path) -> dict[str, str]:
+    """Return ros_env with an extra ament prefix holding the test package ``cli_fixture_pkg``.
+
+    It installs lib/cli_fixture_pkg/talker (tests/fixtures/talker.py), the launch
+    file share/cli_fixture_pkg/launch/ns_talker.launch.yaml and a params file.
+    """
+    prefix = tmp_path / 'fixture_prefix'
+    package = 'cli_fixture_pkg'
+    index = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages'
+    index.mkdir(parents=True)
+    (index / package).write_text('')
+    lib = prefix / 'lib' / package
+    lib.mkdir(parents=True)
+    talker = lib / 'talker'
+    source = (ROOT / 'tests' / 'fixtures' / 'talker.py').read_text().split('\n', 1)[1]
+    talker.write_text(f'#!{os.environ.get("VIRTUAL_ENV", "/usr")}/bin/python\n' + source)
+    talker.chmod(0o755)
+    (lib / 'not_executable.txt').write_text('data')
+    share = prefix / 'share' / package
+    (share / 'launch').mkdir(parents=True)
+    (share / 'config').mkdir()
+    (share / 'launch' / 'ns_talker.launch.yaml').write_text(
+        (ROOT / 'tests' / 'fixtures' / 'ns_talker.launch.yaml').read_text())
+    (share / 'config' / 'talker.yaml').write_text('/**:\n  ros__parameters:\n    from_file: 42\n')
+    env = dict(ros_env)
+    env['AMENT_PREFIX_PATH'] = f'{prefix}{os.pathsep}{ros_env.get("AMENT_PREFIX_PATH", "")}'
+    return env

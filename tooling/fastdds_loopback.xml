@@ -36,6 +36,14 @@
           <transport_id>formation_loopback_udp</transport_id>
         </userTransports>
         <builtin>
+          <!-- Announce every 0.5 s (default 3 s): a newcomer then sees running
+               nodes within ~0.1 s instead of up to 3 s. Loopback only, so cheap. -->
+          <discovery_config>
+            <leaseAnnouncement>
+              <sec>0</sec>
+              <nanosec>500000000</nanosec>
+            </leaseAnnouncement>
+          </discovery_config>
           <metatrafficUnicastLocatorList>
             <locator>
               <udpv4>

@@ -30,6 +30,8 @@ setup(
             'map_server = formation_sim.map_server_node:main',
             'build_prior_map = formation_sim.build_prior_map:main',
             'benchmark_scan = formation_sim.benchmark_scan:main',
+            'mission_monitor = formation_sim.mission_monitor_node:main',
+            'recorder = formation_sim.recorder_node:main',
         ],
     },
 )

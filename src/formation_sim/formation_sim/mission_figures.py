@@ -23,7 +23,7 @@ def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_path:
         grid, (x0, y0, res) = risk
         h, w = grid.shape
         ax.imshow(grid, origin='lower', extent=(x0, x0 + w * res, y0, y0 + h * res), cmap='Greys', vmin=0, vmax=0.3)
-    for seg in world.segments():
+    for seg in world.static_segments():
         ax.plot([seg[0], seg[2]], [seg[1], seg[3]], color='k', lw=1.0)
     for i, (robot, traj) in enumerate(trajectories.items()):
         traj = np.asarray(traj).reshape(-1, 2)

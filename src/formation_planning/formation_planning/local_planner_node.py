@@ -1,0 +1,221 @@
+"""local_planner node: leader-centric local risk map, probabilistic FOV, eq. 15-16 local path (paper 3.3).
+
+Runs once per /formation/fused_features message. Publishes the local path in map (for the
+leader controller), the local risk map in robot0/base_link, and its status on
+/planning/local_status. On a dead end it publishes its observed memory on
+/planning/observed_risk_map (map frame, NaN = never seen) and a /planning/replan_request.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import collections
+import math
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from formation_msgs.msg import FeatureObservations, FormationState, MissionStatus, RiskMap as RiskMapMsg
+from nav_msgs.msg import OccupancyGrid, Path
+from rclpy.node import Node
+from std_msgs.msg import Header
+
+from formation_localization.conversions import observations_from_msg
+from formation_planning.core.grid import GridSpec
+from formation_planning.core.local_planner import LocalParams, LocalPlanner
+from formation_planning.core.rasterise import covariance_factor
+from formation_planning.ros_common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, FUSED_QOS, MAP_QOS, STATE_QOS,
+                                           WARN_THROTTLE, ConfigError, declare, diagnostics_msg, occupancy_msg,
+                                           path_msg, path_xy, percentile_ms, risk_from_msg, risk_map_msg, run)
+
+TIMING_WINDOW = 200  # recent cycles kept for median / p99 [1]
+
+
+class LocalPlannerNode(Node):
+    """Leader's local planner (Algorithm 1: buildLocalRiskmap, computeLocalPath)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('local_planner', **kwargs)
+        d = LocalParams()
+        p = LocalParams(
+            size=float(declare(self, 'size', d.size, 'local grid side [m]')),
+            resolution=float(declare(self, 'resolution', d.resolution, 'local grid cell [m]')),
+            samples=int(declare(self, 'samples', d.samples, 'feature samples per local map [1]')),
+            fov_samples=int(declare(self, 'fov_samples', d.fov_samples, 'robot pose samples for P(seen) [1]')),
+            fov_decimation=int(declare(self, 'fov_decimation', d.fov_decimation, 'P(seen) grid coarsening [1]')),
+            laser_range=float(declare(self, 'laser_range', d.laser_range, 'SICK range [m]')),
+            laser_half_fov=math.radians(float(declare(self, 'laser_fov_deg', 180.0, 'SICK field of view [deg]')) / 2),
+            seen_probability=float(declare(self, 'seen_probability', d.seen_probability,
+                                           'update a cell only if P(seen) >= this [1]')),
+            obstacle_risk=float(declare(self, 'obstacle_risk', d.obstacle_risk,
+                                        'observed cell with risk above this is an obstacle (eq. 16 inf) [1]')),
+            waypoint_spacing=float(declare(self, 'waypoint_spacing', d.waypoint_spacing,
+                                           'global path decimation into waypoints [m]')),
+            memory_size=float(declare(self, 'memory_size', d.memory_size,
+                                      'persistent map side when no global map is known [m]')),
+            seed=int(declare(self, 'seed', d.seed, 'sampling seed')))
+        self.leader_frame = str(declare(self, 'leader_frame', 'robot0/base_link', 'frame of the fused features'))
+        self.replan_cooldown = float(declare(self, 'replan_cooldown', 5.0, 'min time between replan requests [s]'))
+        checks = [(p.size > 0 and p.resolution > 0 and p.size / p.resolution <= 2000, 'size/resolution'),
+                  (p.samples >= 1 and p.fov_samples >= 1, 'samples, fov_samples >= 1'),
+                  (p.fov_decimation >= 1, 'fov_decimation >= 1'), (p.laser_range > 0, 'laser_range > 0'),
+                  (0 < p.laser_half_fov <= math.pi, 'laser_fov_deg in (0, 360]'),
+                  (0 <= p.seen_probability <= 1, 'seen_probability in [0, 1]'),
+                  (0 <= p.obstacle_risk < 1, 'obstacle_risk in [0, 1)'),
+                  (p.waypoint_spacing > 0, 'waypoint_spacing > 0')]
+        for ok, what in checks:
+            if not ok:
+                raise ConfigError(f'bad parameter: need {what}')
+        self.planner = LocalPlanner(p)
+        self.path_pub = self.create_publisher(Path, '/planning/local_path', STATE_QOS)
+        self.map_pub = self.create_publisher(RiskMapMsg, '/planning/local_risk_map', MAP_QOS)
+        self.grid_pub = self.create_publisher(OccupancyGrid, '/planning/local_risk_map_grid', MAP_QOS)
+        self.observed_pub = self.create_publisher(RiskMapMsg, '/planning/observed_risk_map', MAP_QOS)
+        self.replan_pub = self.create_publisher(Header, '/planning/replan_request', STATE_QOS)
+        self.status_pub = self.create_publisher(MissionStatus, '/planning/local_status', STATE_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self.create_subscription(FormationState, '/formation/state', self.on_state, STATE_QOS)
+        self.create_subscription(FeatureObservations, '/formation/fused_features', self.on_fused_features, FUSED_QOS)
+        self.create_subscription(Path, '/planning/global_path', self.on_global_path, MAP_QOS)
+        self.create_subscription(RiskMapMsg, '/planning/risk_map', self.on_risk_map, MAP_QOS)
+        self.create_timer(DIAGNOSTICS_PERIOD, self.on_diagnostics_timer)
+        self.leader: np.ndarray | None = None
+        self.rel_poses = np.zeros((1, 3))
+        self.rel_cov = np.zeros((3, 3))
+        self.last_replan = -math.inf
+        self.timings: collections.deque[float] = collections.deque(maxlen=TIMING_WINDOW)
+        self.stats = {'cycles': 0, 'rejected': 0, 'last_rejection': '', 'skipped_no_state': 0,
+                      'dead_ends': 0, 'replan_requests': 0, 'last_reason': '', 'target_waypoint': -1}
+
+    def _reject(self, what: str, exc: Exception) -> None:
+        """Count and warn about a malformed message (state is kept)."""
+        self.stats['rejected'] += 1
+        self.stats['last_rejection'] = f'{what}: {exc}'
+        self.get_logger().warn(f'rejected {what}: {exc}', throttle_duration_sec=WARN_THROTTLE)
+
+    def on_state(self, msg: FormationState) -> None:
+        """Keep the leader pose and the robots' leader-centric poses with their covariance."""
+        x = np.asarray(msg.state, dtype=float)
+        n = x.size
+        cov = np.asarray(msg.covariance, dtype=float)
+        if n < 3 or n % 3 or cov.size != n * n or not (np.all(np.isfinite(x)) and np.all(np.isfinite(cov))):
+            self._reject('formation state', ValueError(f'{n} state / {cov.size} covariance entries or not finite'))
+            return
+        cov = cov.reshape(n, n)
+        rel = x.reshape(-1, 3).copy()
+        rel[0] = 0.0  # the leader is the local map's origin
+        rel_cov = cov.copy()
+        rel_cov[:3, :] = 0.0
+        rel_cov[:, :3] = 0.0
+        rel_cov = 0.5 * (rel_cov + rel_cov.T)
+        try:
+            covariance_factor(rel_cov)  # reject here, not at the next fused-features cycle
+        except ValueError as exc:
+            self._reject('formation state', exc)
+            return
+        self.leader, self.rel_poses, self.rel_cov = x[:3].copy(), rel, rel_cov
+
+    def on_global_path(self, msg: Path) -> None:
+        """Take the global path's points as waypoints."""
+        try:
+            if msg.header.frame_id not in ('', 'map'):
+                raise ValueError(f'frame {msg.header.frame_id!r} is not map')
+            xy = path_xy(msg)
+        except ValueError as exc:
+            self._reject('global path', exc)
+            return
+        self.planner.set_global_path(xy)
+
+    def on_risk_map(self, msg: RiskMapMsg) -> None:
+        """Use the global risk map for cells the formation has not seen."""
+        try:
+            risk, grid = risk_from_msg(msg)
+        except ValueError as exc:
+            self._reject('risk map', exc)
+            return
+        self.planner.set_prior(risk, grid)
+
+    def on_fused_features(self, msg: FeatureObservations) -> None:
+        """Build the local map, gate it by the formation's FOV, plan and publish (one cycle)."""
+        if self.leader is None:
+            self.stats['skipped_no_state'] += 1
+            return
+        try:
+            if msg.header.frame_id != self.leader_frame:
+                raise ValueError(f'frame {msg.header.frame_id!r} is not {self.leader_frame}')
+            features = observations_from_msg(msg)
+            t0 = time.perf_counter()
+            result = self.planner.update(self.leader, features, self.rel_poses, self.rel_cov)
+        except ValueError as exc:
+            self._reject('fused features', exc)
+            return
+        self.timings.append(1e3 * (time.perf_counter() - t0))
+        self.stats['cycles'] += 1
+        self.stats['target_waypoint'] = result.target
+        self.stats['last_reason'] = result.reason
+        now = self.get_clock().now().to_msg()
+        if result.grid is not None and result.risk is not None:
+            local_header = Header(frame_id=self.leader_frame, stamp=msg.header.stamp)
+            se = np.sqrt(np.clip(result.risk * (1 - result.risk), 0, None) / self.planner.p.samples)
+            self.map_pub.publish(risk_map_msg(result.risk, se, result.grid, self.planner.p.samples, local_header))
+            self.grid_pub.publish(occupancy_msg(result.risk, result.grid, local_header))
+        if result.ok:
+            self.path_pub.publish(path_msg(result.path_map, Header(frame_id='map', stamp=now)))
+            self.publish_status(MissionStatus.EXECUTING, result.reason or 'local path', result.target)
+        elif result.dead_end:
+            self.stats['dead_ends'] += 1
+            self.publish_status(MissionStatus.REPLANNING, result.reason, result.target)
+            self.request_replan()
+        else:
+            self.publish_status(MissionStatus.IDLE, result.reason, result.target)
+
+    def request_replan(self) -> None:
+        """Publish the observed memory (map frame, cropped to seen cells), then a replan request."""
+        now_s = self.get_clock().now().nanoseconds * 1e-9  # ROS (sim) time [s]
+        mem, grid = self.planner.memory, self.planner.memory_grid
+        if now_s - self.last_replan < self.replan_cooldown or mem is None or grid is None:
+            return
+        self.last_replan = now_s
+        rows, cols = np.nonzero(np.isfinite(mem))
+        if rows.size:
+            r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+            crop = mem[r0:r1, c0:c1]
+            sub = GridSpec(grid.origin_x + c0 * grid.resolution, grid.origin_y + r0 * grid.resolution,
+                           grid.resolution, int(c1 - c0), int(r1 - r0))
+            header = Header(frame_id='map', stamp=self.get_clock().now().to_msg())
+            self.observed_pub.publish(risk_map_msg(crop, np.zeros_like(crop), sub, self.planner.p.samples, header))
+        self.replan_pub.publish(Header(frame_id='map', stamp=self.get_clock().now().to_msg()))
+        self.stats['replan_requests'] += 1
+
+    def publish_status(self, state: int, reason: str, target: int) -> None:
+        """Publish the local planner's status."""
+        msg = MissionStatus()
+        msg.header.frame_id = 'map'
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.state, msg.reason = state, reason
+        msg.current_waypoint = int(target)
+        msg.waypoint_count = len(self.planner.waypoints)
+        msg.risk_threshold = float('nan')
+        msg.replans = self.stats['replan_requests']
+        if self.leader is not None and len(self.planner.waypoints):
+            msg.distance_to_goal = float(np.hypot(*(self.planner.waypoints[-1] - self.leader[:2])))
+        else:
+            msg.distance_to_goal = float('nan')
+        self.status_pub.publish(msg)
+
+    def on_diagnostics_timer(self) -> None:
+        """Publish counters and the cycle time (median, p99) against the 250 ms laser period."""
+        values = dict(self.stats)
+        values['cycle_ms_median'] = round(percentile_ms(list(self.timings), 50), 2)
+        values['cycle_ms_p99'] = round(percentile_ms(list(self.timings), 99), 2)
+        level = DiagnosticStatus.WARN if (self.stats['rejected'] or self.stats['dead_ends']) else DiagnosticStatus.OK
+        self.diag_pub.publish(diagnostics_msg(self, level, self.stats['last_reason'] or 'ok', values))
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the local_planner node."""
+    run('local_planner', LocalPlannerNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,171 @@
+"""ROS-side helpers shared by the planning nodes: QoS, message <-> array conversion, diagnostics, main()."""
+from __future__ import annotations
+
+import array
+import math
+import sys
+from typing import Any, Callable
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from formation_msgs.msg import RiskMap as RiskMapMsg
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+from formation_planning.core.grid import GridSpec
+from formation_planning.core.risk_map import occupancy_values
+
+# Maps and latched plans: a late joiner gets the last one.
+MAP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     history=HistoryPolicy.KEEP_LAST, depth=1)
+# State, local paths, status, requests.
+STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
+# Fused features: best effort accepts both reliable and best-effort publishers; only the newest matters.
+FUSED_QOS = qos_profile_sensor_data
+DIAGNOSTICS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
+DIAGNOSTICS_PERIOD = 1.0  # [s]
+WARN_THROTTLE = 5.0  # [s]
+
+
+class ConfigError(ValueError):
+    """A bad parameter: the node stops at start with one line on stderr."""
+
+
+def declare(node: Node, name: str, default: Any, description: str) -> Any:
+    """Declare a parameter with a description and return its value."""
+    return node.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+
+
+def grid_from_info(info: MapMetaData) -> GridSpec:
+    """Return the GridSpec of a MapMetaData (origin orientation assumed identity)."""
+    return GridSpec(float(info.origin.position.x), float(info.origin.position.y), float(info.resolution),
+                    int(info.width), int(info.height))
+
+
+def info_from_grid(grid: GridSpec) -> MapMetaData:
+    """Return MapMetaData for a grid."""
+    info = MapMetaData()
+    info.resolution = float(grid.resolution)
+    info.width, info.height = int(grid.width), int(grid.height)
+    info.origin.position.x, info.origin.position.y = float(grid.origin_x), float(grid.origin_y)
+    info.origin.orientation.w = 1.0
+    return info
+
+
+def risk_map_msg(risk: np.ndarray, se: np.ndarray, grid: GridSpec, samples: int, header: Any) -> RiskMapMsg:
+    """Return a RiskMap message (risk/standard error as float32, row-major)."""
+    msg = RiskMapMsg()
+    msg.header = header
+    msg.info = info_from_grid(grid)
+    msg.risk = array.array('f', np.ascontiguousarray(risk, dtype=np.float32).tobytes())
+    msg.standard_error = array.array('f', np.ascontiguousarray(se, dtype=np.float32).tobytes())
+    msg.samples = int(samples)
+    return msg
+
+
+def occupancy_msg(risk: np.ndarray, grid: GridSpec, header: Any) -> OccupancyGrid:
+    """Return an OccupancyGrid (0..100, -1 unknown) of a risk grid."""
+    msg = OccupancyGrid()
+    msg.header = header
+    msg.info = info_from_grid(grid)
+    msg.data = array.array('b', occupancy_values(risk).tobytes())
+    return msg
+
+
+def risk_from_msg(msg: RiskMapMsg, allow_nan: bool = False) -> tuple[np.ndarray, GridSpec]:
+    """Return (risk (H, W), grid) of a RiskMap message; ValueError naming the problem."""
+    grid = grid_from_info(msg.info)
+    if grid.width <= 0 or grid.height <= 0 or not math.isfinite(grid.resolution) or grid.resolution <= 0:
+        raise ValueError('risk map has an empty grid or bad resolution')
+    risk = np.asarray(msg.risk, dtype=float)
+    if risk.size != grid.cells:
+        raise ValueError(f'risk map has {risk.size} cells, info says {grid.cells}')
+    finite = np.isfinite(risk)
+    if not allow_nan and not finite.all():
+        raise ValueError('risk map contains NaN or inf')
+    if np.any((risk[finite] < 0) | (risk[finite] > 1)):
+        raise ValueError('risk outside [0, 1]')
+    return risk.reshape(grid.shape), grid
+
+
+def yaw_quaternion(yaw: float) -> tuple[float, float]:
+    """Return (z, w) of a yaw rotation."""
+    return math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+
+
+def path_msg(xy: np.ndarray, header: Any) -> Path:
+    """Return a nav_msgs/Path through points (k, 2) [m], each pose facing the next point."""
+    msg = Path()
+    msg.header = header
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    d = np.diff(xy, axis=0)
+    yaw = np.arctan2(d[:, 1], d[:, 0]) if len(d) else np.zeros(0)
+    yaw = np.append(yaw, yaw[-1] if len(yaw) else 0.0)
+    for (x, y), a in zip(xy, yaw):
+        p = PoseStamped()
+        p.header = header
+        p.pose.position.x, p.pose.position.y = float(x), float(y)
+        p.pose.orientation.z, p.pose.orientation.w = yaw_quaternion(float(a))
+        msg.poses.append(p)
+    return msg
+
+
+def path_xy(msg: Path) -> np.ndarray:
+    """Return the points (k, 2) [m] of a Path; ValueError if non-finite."""
+    xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=float).reshape(-1, 2)
+    if not np.all(np.isfinite(xy)):
+        raise ValueError('path contains NaN or inf')
+    return xy
+
+
+def diagnostics_msg(node: Node, level: bytes, message: str, values: dict[str, Any]) -> DiagnosticArray:
+    """Return a one-status DiagnosticArray for this node."""
+    st = DiagnosticStatus()
+    st.level = level  # DiagnosticStatus.OK / WARN / ERROR (bytes)
+    st.name = f'formation_planning/{node.get_name()}'
+    st.hardware_id = 'formation_planning'
+    st.message = message
+    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    out = DiagnosticArray()
+    out.header.stamp = node.get_clock().now().to_msg()
+    out.status = [st]
+    return out
+
+
+def percentile_ms(samples: list[float], q: float) -> float:
+    """Return the q-th percentile of recent timings [ms] (nan if none)."""
+    return float(np.percentile(samples, q)) if samples else float('nan')
+
+
+def run(name: str, factory: Callable[[], Node], args: list[str] | None = None) -> None:
+    """Spin a node; bad arguments/parameters exit non-zero with one line on stderr."""
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # noqa: BLE001 - rcl reports bad arguments / params files this way
+        print(f'{name}: bad arguments or parameter file: {str(exc).splitlines()[0] if str(exc) else exc!r}',
+              file=sys.stderr)
+        sys.exit(2)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:  # noqa: BLE001 - ConfigError and parameter type errors at start
+        if node is not None:
+            raise
+        print(f'{name}: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    if code:
+        sys.exit(code)

@@ -1,0 +1,27 @@
+"""Paper Fig. 4: the door the followers see opening gives a shortcut to a later global waypoint."""
+import numpy as np
+
+from formation_planning.scenes import fig4_scene
+
+
+def crosses_door(path):
+    return bool(np.any((np.abs(path[:, 1] - 1.5) < 0.1) & (path[:, 0] > 8.0) & (path[:, 0] < 9.4)))
+
+
+def test_open_door_seen_by_followers_shortcuts_to_later_waypoint():
+    scene = fig4_scene(door_open=True)
+    r, lp = scene.result, scene.planner
+    assert r.ok and not r.dead_end
+    assert r.target > lp.next_index + 20  # a much later waypoint (>10 m further along the global path)
+    assert lp.waypoints[r.target][1] > 1.5  # in the north corridor
+    assert crosses_door(r.path_map)
+    # Its cost-to-go (eq. 15 local cost + remaining global length) beats the next waypoint's.
+    next_togo = lp.remaining[lp.next_index] + np.hypot(*(lp.waypoints[lp.next_index] - scene.leader[:2]))
+    assert r.cost_to_go < 0.5 * next_togo
+
+
+def test_closed_door_keeps_the_next_waypoint():
+    scene = fig4_scene(door_open=False)
+    r, lp = scene.result, scene.planner
+    assert r.ok and r.target == lp.next_index
+    assert not crosses_door(r.path_map)

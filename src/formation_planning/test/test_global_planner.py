@@ -1,0 +1,137 @@
+"""Global minimum-risk planner: known path costs, exact bottleneck, stepwise baseline, bad input."""
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from formation_planning.core.global_planner import (EIGHT, bottleneck_level, inflate, plan_fixed, plan_min_risk,
+                                                    plan_on_map, plan_stepwise, shortest_path)
+from formation_planning.core.grid import SQRT2, GridSpec, path_cost
+
+
+def bellman_ford(free, start):
+    """Reference octile distances by vectorised Bellman-Ford relaxation (independent of csgraph)."""
+    h, w = free.shape
+    d = np.full((h + 2, w + 2), np.inf)
+    d[start[0] + 1, start[1] + 1] = 0.0
+    fp = np.zeros((h + 2, w + 2), bool)
+    fp[1:-1, 1:-1] = free
+    while True:
+        best = d.copy()
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                if dr or dc:
+                    step = SQRT2 if dr and dc else 1.0
+                    shifted = np.full_like(d, np.inf)
+                    shifted[1:-1, 1:-1] = d[1 + dr:h + 1 + dr, 1 + dc:w + 1 + dc] + step
+                    best = np.minimum(best, np.where(fp, shifted, np.inf))
+        best[start[0] + 1, start[1] + 1] = 0.0
+        if np.array_equal(best, d):
+            return d[1:-1, 1:-1]
+        d = best
+
+
+def test_known_costs_open_grid_and_wall():
+    free = np.ones((5, 5), bool)
+    cells, cost = shortest_path(free, (0, 0), (4, 4))
+    assert cost == pytest.approx(4 * SQRT2, rel=1e-12) and len(cells) == 5
+    cells, cost = shortest_path(free, (0, 0), (0, 4))
+    assert cost == pytest.approx(4.0)
+    # Wall on column 2 with a gap at row 4: the path must pass (4, 2);
+    # octile (0,0)->(4,2) = 2*sqrt2 + 2, then (4,2)->(0,4) = 2*sqrt2 + 2.
+    free[:4, 2] = False
+    cells, cost = shortest_path(free, (0, 0), (0, 4))
+    assert cost == pytest.approx(4 * SQRT2 + 4, rel=1e-12)
+    assert tuple(cells[0]) == (0, 0) and tuple(cells[-1]) == (0, 4)
+    assert (4, 2) in set(map(tuple, cells))
+    assert path_cost(cells, np.ones((5, 5))) == pytest.approx(cost, rel=1e-12)
+
+
+@pytest.mark.parametrize('seed', range(5))
+def test_shortest_path_matches_bellman_ford(seed):
+    rng = np.random.default_rng(seed)
+    free = rng.random((30, 40)) > 0.3
+    free[0, 0] = free[29, 39] = True
+    ref = bellman_ford(free, (0, 0))
+    cells, cost = shortest_path(free, (0, 0), (29, 39))
+    if np.isfinite(ref[29, 39]):
+        assert cost == pytest.approx(ref[29, 39], rel=1e-12)
+        assert np.all(free[cells[:, 0], cells[:, 1]])
+        assert np.all(np.abs(np.diff(cells, axis=0)).max(axis=1) == 1)  # 8-neighbour steps
+        assert path_cost(cells, np.ones(free.shape)) == pytest.approx(cost, rel=1e-12)
+    else:
+        assert not np.isfinite(cost) and len(cells) == 0
+
+
+def brute_bottleneck(levels, s, g):
+    """Reference: sweep every distinct level upwards, label each."""
+    for v in np.unique(levels):
+        lab, _ = ndimage.label(levels <= v, structure=EIGHT)
+        if levels[s] <= v and levels[g] <= v and lab[s] == lab[g]:
+            return v
+    raise AssertionError
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_bottleneck_matches_exhaustive_sweep(seed):
+    rng = np.random.default_rng(seed)
+    shape = (23, 31) if seed % 2 else (70, 90)  # small: no pyramid; large: pyramid bracket
+    field = ndimage.gaussian_filter(rng.random(shape), 2.0)
+    levels = np.round((field - field.min()) / np.ptp(field) * 200).astype(np.int64)
+    s, g = (1, 2), (shape[0] - 2, shape[1] - 3)
+    b, _ = bottleneck_level(levels, s, g)
+    assert b == brute_bottleneck(levels, s, g)
+    bf, _ = bottleneck_level(levels / 200.0, s, g)  # float levels: same answer
+    assert bf == pytest.approx(b / 200.0)
+
+
+def test_exact_threshold_and_stepwise_baseline_agree():
+    rng = np.random.default_rng(7)
+    field = ndimage.gaussian_filter(rng.random((80, 80)), 3.0)
+    risk = np.round((field - field.min()) / np.ptp(field) * 0.5 * 1000) / 1000  # risk in [0, 0.5]
+    s, g = (2, 2), (77, 77)
+    exact = plan_min_risk(risk, s, g)
+    step = plan_stepwise(risk, s, g)
+    assert exact.ok and step.ok
+    b = brute_bottleneck(risk, s, g)
+    assert exact.threshold == pytest.approx(b)
+    # Stepwise finds the first multiple of 0.01 strictly above B.
+    assert step.threshold - 0.01 - 1e-12 <= b < step.threshold
+    assert step.searches >= int(b / 0.01)
+    # Fixed threshold just above B reproduces the exact path cost; just below is unreachable.
+    assert plan_fixed(risk, s, g, b + 1e-9).cost == pytest.approx(exact.cost, rel=1e-12)
+    assert not plan_fixed(risk, s, g, b - 1e-9).ok
+    assert np.max(risk[exact.cells[:, 0], exact.cells[:, 1]]) == pytest.approx(b)
+
+
+def test_inflation_is_disc_max():
+    risk = np.zeros((21, 21))
+    risk[10, 10] = 0.7
+    inf = inflate(risk, 0.3, 0.1)  # 3 cells
+    yy, xx = np.mgrid[:21, :21]
+    within = (yy - 10) ** 2 + (xx - 10) ** 2 <= 9
+    assert np.all(inf[within] == 0.7) and np.all(inf[~within] == 0.0)
+
+
+def test_footprint_closes_narrow_gap():
+    grid = GridSpec(0, 0, 0.1, 40, 40)
+    risk = np.zeros((40, 40))
+    risk[20, :] = 1.0
+    risk[20, 18:21] = 0.0  # 30 cm gap
+    narrow = plan_on_map(risk, grid, (0.5, 0.5), (0.5, 3.5), footprint_radius=0.0, mode='fixed', threshold=0.5)
+    wide = plan_on_map(risk, grid, (0.5, 0.5), (0.5, 3.5), footprint_radius=0.25, mode='fixed', threshold=0.5)
+    assert narrow.ok and not wide.ok and 'unreachable' in wide.reason
+
+
+@pytest.mark.parametrize('risk, start, goal, mode, reason', [
+    (np.zeros((10, 10)), (-0.5, 0.5), (0.5, 0.5), 'exact', 'start is outside'),
+    (np.zeros((10, 10)), (0.5, 0.5), (5.0, 0.5), 'exact', 'goal is outside'),
+    (np.full((10, 10), np.nan), (0.5, 0.5), (0.8, 0.8), 'exact', 'NaN'),
+    (np.zeros((0, 0)), (0.5, 0.5), (0.8, 0.8), 'exact', 'empty'),
+    (np.pad(np.ones((10, 1)), ((0, 0), (4, 5))), (0.05, 0.05), (0.95, 0.05), 'exact', 'unreachable below'),
+    (np.pad(np.ones((1, 1)), ((0, 9), (0, 9))), (0.05, 0.05), (0.95, 0.95), 'fixed', 'start is inside an obstacle'),
+    (np.pad(np.ones((1, 1)), ((9, 0), (9, 0))), (0.05, 0.05), (0.95, 0.95), 'exact', 'goal is inside an obstacle'),
+])
+def test_bad_requests_give_reasons(risk, start, goal, mode, reason):
+    grid = GridSpec(0, 0, 0.1, max(risk.shape[1], 1), max(risk.shape[0], 1)) if risk.size else GridSpec(0, 0, 0.1, 1, 1)
+    out = plan_on_map(risk, grid, start, goal, 0.0, mode=mode, threshold=0.5)
+    assert not out.ok and reason in out.reason

@@ -1,0 +1,123 @@
+"""Local planner: eq. 16 cost, eq. 15 waypoint choice (paper Fig. 4), dead end, probabilistic FOV."""
+import numpy as np
+import pytest
+
+from formation_localization.core.features import LINE, FeatureSet
+from formation_planning.core.grid import GridSpec
+from formation_planning.core.local_planner import LocalParams, LocalPlanner, cost_field, fov_probability
+
+WALL_COV = np.diag([1e-6, 1e-8])  # nearly certain walls [m^2, rad^2]
+
+
+def walls(segments):
+    """Return LINE features for segments [(x0, y0, x1, y1)]."""
+    params = []
+    for x0, y0, x1, y1 in segments:
+        alpha = np.arctan2(x1 - x0, -(y1 - y0))  # normal of the segment
+        rho = x0 * np.cos(alpha) + y0 * np.sin(alpha)
+        if rho < 0:
+            rho, alpha = -rho, alpha + np.pi
+        params.append([rho, np.arctan2(np.sin(alpha), np.cos(alpha))])
+    n = len(segments)
+    return FeatureSet(np.full(n, LINE), np.array(params), np.tile(WALL_COV, (n, 1, 1)), np.array(segments, float))
+
+
+def u_path():
+    """Global path (0,0)->(3,0)->(3,3)->(0,3)->(0,4.5) at 5 cm steps."""
+    pts = [(0, 0), (3, 0), (3, 3), (0, 3), (0, 4.5)]
+    out = []
+    for a, b in zip(pts[:-1], pts[1:]):
+        n = int(round(np.hypot(b[0] - a[0], b[1] - a[1]) / 0.05))
+        out.append(np.linspace(a, b, n, endpoint=False))
+    out.append([pts[-1]])
+    return np.concatenate(out)
+
+
+LEADER_ONLY = (np.zeros((1, 3)), np.zeros((3, 3)))
+
+
+def planner():
+    lp = LocalPlanner(LocalParams(samples=16, seen_probability=0.9))
+    lp.set_global_path(u_path())
+    return lp
+
+
+def test_cost_field_eq16():
+    risk = np.array([[0.0, 0.5, 0.9, 1.0]])
+    obstacle = np.array([[False, False, True, False]])
+    assert cost_field(risk, obstacle).tolist() == [[1.0, 2.0, np.inf, np.inf]]
+
+
+def test_later_waypoint_chosen_when_cheaper():
+    # Open space: the goal arm of the U is closer through free space than following the path.
+    lp = planner()
+    out = lp.update(np.array([0.0, 0.0, np.pi / 2]), FeatureSet.empty(), *LEADER_ONLY)
+    assert out.ok and not out.dead_end
+    target = lp.waypoints[out.target]
+    assert target[0] < 0.1 and target[1] >= 3.0  # on the goal arm, not the next waypoint (0.5, 0)
+    # Following the U would cost 10.5 m; straight across costs 4.5 m (+ cell quantisation).
+    assert out.cost_to_go == pytest.approx(4.5, abs=0.1)
+
+
+def test_seen_wall_forces_detour_fig4():
+    # A wall across the shortcut, seen whole (a follower looks backwards): the path goes round its end.
+    lp = planner()
+    feats = walls([(-5.0, 1.525, 2.6, 1.525)])  # leader frame = map frame (leader at origin, theta 0)
+    out = lp.update(np.zeros(3), feats, np.array([[0.0, 0.0, 0.0], [0.0, 0.0, np.pi]]), np.zeros((6, 6)))
+    assert out.ok
+    assert out.target > 1  # still a later waypoint: cheaper than following the U (10.5 m)
+    assert 4.5 + 0.5 < out.cost_to_go < 10.5
+    p = out.path_map
+    on_seen_wall = (p[:, 0] > -5.0) & (p[:, 0] < 2.6) & (np.abs(p[:, 1] - 1.525) < 0.025)
+    assert not np.any(on_seen_wall)
+
+
+def test_enclosed_leader_is_dead_end():
+    lp = planner()
+    e = 0.225  # box around the leader; the next waypoint (0.5, 0) is outside
+    box = walls([(-e, -e, e, -e), (e, -e, e, e), (e, e, -e, e), (-e, e, -e, -e)])
+    # A follower looking backwards so the whole box is seen.
+    rel = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, np.pi]])
+    out = lp.update(np.zeros(3), box, rel, np.zeros((6, 6)))
+    assert out.dead_end and not out.ok and 'dead end' in out.reason
+
+
+def test_unseen_cells_are_not_updated():
+    lp = planner()
+    behind = walls([(-1.025, -3.0, -1.025, 3.0)])  # behind the leader (facing +x), leader-only FOV
+    out = lp.update(np.zeros(3), behind, *LEADER_ONLY)
+    r, c, _ = out.grid.cell_of(np.array([-1.025, 0.0]))
+    assert out.seen[r, c] == 0.0
+    assert out.risk[r, c] == 0.0  # the wall was not applied
+    rel = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, np.pi]])
+    out = lp.update(np.zeros(3), behind, rel, np.zeros((6, 6)))
+    assert out.seen[r, c] == 1.0 and out.risk[r, c] == 1.0
+
+
+def test_fov_probability_geometry_and_uncertainty():
+    grid = GridSpec.around(0, 0, 20, 20, 0.25)
+    rng = np.random.default_rng(0)
+    p = fov_probability(grid, np.zeros((1, 3)), np.zeros((3, 3)), 8, rng)
+    xy = grid.centres()
+    d = np.hypot(xy[..., 0], xy[..., 1])
+    assert np.all(p[(xy[..., 0] > 0) & (d < 7.9)] == 1.0)
+    assert np.all(p[(xy[..., 0] < 0) | (d > 8.1)] == 0.0)
+    # An uncertain follower 2 m left, facing +y: cells near its range edge are seen with 0 < p < 1.
+    rel = np.array([[0.0, 0.0, 0.0], [0.0, 2.0, np.pi / 2]])
+    cov = np.zeros((6, 6))
+    cov[3:, 3:] = np.diag([0.2 ** 2, 0.2 ** 2, 0.05 ** 2])
+    p2 = fov_probability(grid, rel, cov, 400, rng)
+    r, c, _ = grid.cell_of(np.array([-0.125, 9.875]))  # 7.9 m ahead of the follower, behind the leader
+    assert 0.1 < p2[r, c] < 0.9
+    assert np.all(p2 >= p - 1e-12)  # a second robot only adds coverage
+
+
+def test_stationary_leader_keeps_its_target():
+    lp = planner()
+    feats = walls([(-5.0, 1.525, 2.6, 1.525)])
+    rel = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, np.pi]])
+    first = lp.update(np.zeros(3), feats, rel, np.zeros((6, 6)))
+    for _ in range(5):
+        again = lp.update(np.zeros(3), feats, rel, np.zeros((6, 6)))
+    assert again.ok and again.target == first.target
+    assert lp.next_index == 1

@@ -1,0 +1,115 @@
+"""The three nodes in one process: map -> risk map -> global path (Fig. 3c) -> local path; bad messages."""
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from rclpy.executors import SingleThreadedExecutor
+
+from formation_localization.conversions import feature_msgs_from_set, stochastic_map_to_msg
+from formation_localization.core.features import load_map_npz
+from formation_msgs.msg import FeatureObservations, FormationState, MissionStatus, StochasticMap as StochasticMapMsg
+from formation_planning.global_planner_node import GlobalPlannerNode
+from formation_planning.local_planner_node import LocalPlannerNode
+from formation_planning.ros_common import FUSED_QOS, MAP_QOS, STATE_QOS
+from formation_planning.risk_map_node import RiskMapNode
+from formation_planning.scenes import segment_lines
+from nav_msgs.msg import Path as PathMsg
+
+SIM = Path(__file__).resolve().parents[2] / 'formation_sim'
+DOMAIN = int(os.environ.get('FORMATION_PLANNING_TEST_DOMAIN', '113'))  # private DDS domain for this test
+TIMEOUT = 30.0  # [s]
+
+
+@pytest.fixture()
+def ros(tmp_path):
+    params = {'global_planner': {'ros__parameters': {'goal': [26.0, -20.0], 'start': [2.5, 0.0],
+                                                     'threshold_mode': 'fixed', 'threshold': 0.1,
+                                                     'footprint_radius': 0.5}},
+              'risk_map': {'ros__parameters': {'resolution': 0.17, 'samples': 300}}}
+    f = tmp_path / 'params.yaml'
+    f.write_text(yaml.safe_dump(params))
+    context = rclpy.Context()
+    rclpy.init(args=['--ros-args', '--params-file', str(f)], context=context, domain_id=DOMAIN)
+    yield context
+    rclpy.shutdown(context=context)
+
+
+def spin_until(executor, cond, timeout=TIMEOUT):
+    import time
+    t0 = time.monotonic()
+    while not cond() and time.monotonic() - t0 < timeout:
+        executor.spin_once(timeout_sec=0.05)
+    return cond()
+
+
+def test_pipeline_and_bad_messages(ros):
+    nodes = [cls(context=ros) for cls in (RiskMapNode, GlobalPlannerNode, LocalPlannerNode)]
+    probe = rclpy.create_node('probe', context=ros)
+    ex = SingleThreadedExecutor(context=ros)
+    for n in nodes + [probe]:
+        ex.add_node(n)
+    got = {'path': [], 'status': [], 'local': []}
+    probe.create_subscription(PathMsg, '/planning/global_path', got['path'].append, MAP_QOS)
+    probe.create_subscription(MissionStatus, '/mission/status', got['status'].append, STATE_QOS)
+    probe.create_subscription(PathMsg, '/planning/local_path', got['local'].append, STATE_QOS)
+    map_pub = probe.create_publisher(StochasticMapMsg, '/map/features', MAP_QOS)
+    try:
+        # A malformed map first (NaN covariance): rejected, counted, node keeps serving.
+        m, _, _ = load_map_npz(str(SIM / 'maps' / 'office_door.npz'))
+        bad = stochastic_map_to_msg(m)
+        bad.joint_covariance[0] = float('nan')
+        map_pub.publish(bad)
+        assert spin_until(ex, lambda: nodes[0].stats['maps_rejected'] == 1)
+        good = stochastic_map_to_msg(m)
+        good.header.frame_id = 'map'
+        map_pub.publish(good)
+        assert spin_until(ex, lambda: len(got['path']) > 0)
+        xy = np.array([[p.pose.position.x, p.pose.position.y] for p in got['path'][-1].poses])
+        world = yaml.safe_load((SIM / 'worlds' / 'office_door.yaml').read_text())
+        door = np.mean(np.array(world['doors'][0]['segment'], float), axis=0)
+        assert np.min(np.hypot(*(xy - door).T)) < 1.0  # Fig. 3c: threshold 0.1 goes through the door
+        assert spin_until(ex, lambda: any(s.state == MissionStatus.EXECUTING for s in got['status']))
+        assert [s for s in got['status'] if s.state == MissionStatus.EXECUTING][-1].risk_threshold == 0.1
+        # Local planner: a malformed state is rejected; a good state + fused view gives a local path.
+        state_pub = probe.create_publisher(FormationState, '/formation/state', STATE_QOS)
+        fused_pub = probe.create_publisher(FeatureObservations, '/formation/fused_features', FUSED_QOS)
+        st = FormationState()
+        st.state = [2.5, 0.0, 0.0, 1.0]  # 4 entries: not 3(r+1)
+        state_pub.publish(st)
+        assert spin_until(ex, lambda: nodes[2].stats['rejected'] >= 1)
+        st.state = [2.5, 0.0, 0.0, -1.3, 0.75, 0.0, -1.3, -0.75, 0.0]
+        st.covariance = (np.eye(9) * 1e-4).ravel().tolist()
+        fused = FeatureObservations()
+        fused.header.frame_id = 'robot0/base_link'
+        fused.features = feature_msgs_from_set(segment_lines([(-4.0, 1.475, 5.0, 1.475), (-4.0, -1.475, 5.0, -1.475)]))
+
+        def publish_and_check():
+            state_pub.publish(st)
+            fused_pub.publish(fused)
+            return len(got['local']) > 0
+        assert spin_until(ex, publish_and_check)
+        local = np.array([[p.pose.position.x, p.pose.position.y] for p in got['local'][-1].poses])
+        assert got['local'][-1].header.frame_id == 'map'
+        assert np.hypot(*(local[0] - [2.5, 0.0])) < 0.1  # starts at the leader, in map coordinates
+        # Dead end (leader boxed in, a follower looks back so the box is seen): the local planner
+        # publishes its memory and a replan request; the global planner replans (REPLANNING).
+        e = 0.225
+        fused.features = feature_msgs_from_set(segment_lines([(-e, -e, e, -e), (e, -e, e, e), (e, e, -e, e),
+                                                              (-e, e, -e, -e)]))
+        st.state = [2.5, 0.0, 0.0, 0.0, 0.0, np.pi, -1.3, -0.75, 0.0]
+
+        def dead_end():
+            state_pub.publish(st)
+            fused_pub.publish(fused)
+            return nodes[1].stats['replans'] >= 1 and nodes[1].stats['plans'] >= 2
+        assert spin_until(ex, dead_end)
+        assert nodes[2].stats['dead_ends'] >= 1 and nodes[2].stats['replan_requests'] == 1
+        assert spin_until(ex, lambda: any(s.state == MissionStatus.REPLANNING for s in got['status']))
+        assert nodes[1].observed is not None  # the observed memory reached the global planner
+    finally:
+        for n in nodes + [probe]:
+            ex.remove_node(n)
+            n.destroy_node()

@@ -1,0 +1,102 @@
+# ros2 launch formation_sim sim.launch.yaml world:=office_door robots:=3
+# Starts the simulator, the map server and one formation_localization observer per robot
+# (robot0 .. robot{robots-1}, namespace /robotK). Followers also extract from scan_hokuyo.
+launch:
+- arg: {name: world, default: office_door, description: "world name (formation_sim/worlds/<world>.yaml)"}
+- arg: {name: robots, default: '3', description: number of robots 1..5}
+- arg: {name: seed, default: '0', description: seed of the simulated noise}
+- arg: {name: real_time_factor, default: '1.0', description: sim seconds per wall second}
+- arg: {name: lockstep, default: 'false', description: sim waits for every robot's cmd_vel after each scan}
+- node:
+    pkg: formation_sim
+    exec: sim
+    name: sim
+    output: screen
+    param:
+    - {from: $(find-pkg-share formation_sim)/config/sim.yaml}
+    - {name: world, value: $(var world)}
+    - {name: robots, value: $(var robots)}
+    - {name: seed, value: $(var seed)}
+    - {name: real_time_factor, value: $(var real_time_factor)}
+    - {name: lockstep, value: $(var lockstep)}
+    - {name: use_sim_time, value: true}
+- node:
+    pkg: formation_sim
+    exec: map_server
+    name: map_server
+    output: screen
+    param:
+    - {from: $(find-pkg-share formation_sim)/config/map_server.yaml}
+    - {name: world, value: $(var world)}
+    - {name: use_sim_time, value: true}
+- node:
+    pkg: formation_localization
+    exec: observer
+    name: observer
+    namespace: robot0
+    if: $(eval '$(var robots) > 0')
+    output: screen
+    param:
+    - {from: $(find-pkg-share formation_localization)/config/observer.yaml}
+    - {name: robot_id, value: robot0}
+    - {name: use_sim_time, value: true}
+- node:
+    pkg: formation_localization
+    exec: observer
+    name: observer
+    namespace: robot1
+    if: $(eval '$(var robots) > 1')
+    output: screen
+    param:
+    - {from: $(find-pkg-share formation_localization)/config/observer.yaml}
+    - {name: robot_id, value: robot1}
+    - {name: use_sim_time, value: true}
+    - {name: scan_topics, value: [scan, scan_hokuyo]}
+    - {name: range_sigma, value: [0.005, 0.01]}
+    - {name: range_sigma_relative, value: [0.0, 0.01]}
+    - {name: range_bias_sigma, value: [0.008660254037844387, 0.0]}
+- node:
+    pkg: formation_localization
+    exec: observer
+    name: observer
+    namespace: robot2
+    if: $(eval '$(var robots) > 2')
+    output: screen
+    param:
+    - {from: $(find-pkg-share formation_localization)/config/observer.yaml}
+    - {name: robot_id, value: robot2}
+    - {name: use_sim_time, value: true}
+    - {name: scan_topics, value: [scan, scan_hokuyo]}
+    - {name: range_sigma, value: [0.005, 0.01]}
+    - {name: range_sigma_relative, value: [0.0, 0.01]}
+    - {name: range_bias_sigma, value: [0.008660254037844387, 0.0]}
+- node:
+    pkg: formation_localization
+    exec: observer
+    name: observer
+    namespace: robot3
+    if: $(eval '$(var robots) > 3')
+    output: screen
+    param:
+    - {from: $(find-pkg-share formation_localization)/config/observer.yaml}
+    - {name: robot_id, value: robot3}
+    - {name: use_sim_time, value: true}
+    - {name: scan_topics, value: [scan, scan_hokuyo]}
+    - {name: range_sigma, value: [0.005, 0.01]}
+    - {name: range_sigma_relative, value: [0.0, 0.01]}
+    - {name: range_bias_sigma, value: [0.008660254037844387, 0.0]}
+- node:
+    pkg: formation_localization
+    exec: observer
+    name: observer
+    namespace: robot4
+    if: $(eval '$(var robots) > 4')
+    output: screen
+    param:
+    - {from: $(find-pkg-share formation_localization)/config/observer.yaml}
+    - {name: robot_id, value: robot4}
+    - {name: use_sim_time, value: true}
+    - {name: scan_topics, value: [scan, scan_hokuyo]}
+    - {name: range_sigma, value: [0.005, 0.01]}
+    - {name: range_sigma_relative, value: [0.0, 0.01]}
+    - {name: range_bias_sigma, value: [0.008660254037844387, 0.0]}

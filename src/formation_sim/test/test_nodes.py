@@ -1,0 +1,206 @@
+"""Nodes as processes: bad input exits non-zero with one line; map_server serves a transient-local map."""
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import WORLDS
+
+DOMAIN = '91'  # an isolated DDS domain for these tests
+
+
+def run_node(module, *ros_args, timeout=30):
+    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
+    cmd = [sys.executable, '-m', module, '--ros-args', *ros_args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def one_line(stderr):
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, stderr
+    return lines[0]
+
+
+def test_sim_unknown_world_exits_with_one_line():
+    r = run_node('formation_sim.sim_node', '-p', 'world:=no_such_world')
+    assert r.returncode == 2
+    assert 'no_such_world.yaml' in one_line(r.stderr)
+
+
+def test_sim_bad_world_file_names_file_and_field(tmp_path):
+    bad = tmp_path / 'w.yaml'
+    bad.write_text((WORLDS / 'office_door.yaml').read_text().replace('goal: [26.0, -20.0]', 'goal: [26.0, .nan]'))
+    r = run_node('formation_sim.sim_node', '-p', f'world:={bad}')
+    assert r.returncode == 2
+    line = one_line(r.stderr)
+    assert str(bad) in line and 'field goal[1]' in line
+
+
+@pytest.mark.parametrize('arg, text', [('robots:=9', 'robots must be 1..5'),
+                                       ('real_time_factor:=-1', 'real_time_factor must be > 0'),
+                                       ('step:=fast', 'step must be a number'),
+                                       ('robots:=three', 'robots')])
+def test_sim_bad_parameter(arg, text):
+    r = run_node('formation_sim.sim_node', '-p', arg)
+    assert r.returncode == 2
+    assert text in one_line(r.stderr)
+
+
+def test_map_server_bad_file(tmp_path):
+    bad = tmp_path / 'broken.npz'
+    bad.write_bytes(b'not a zip file')
+    r = run_node('formation_sim.map_server_node', '-p', f'map_file:={bad}')
+    assert r.returncode == 2
+    assert str(bad) in one_line(r.stderr)
+
+
+def test_map_server_serves_transient_local_map(monkeypatch):
+    """A subscriber that joins after the single publish still gets the validated map."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', DOMAIN)
+    import rclpy
+    from formation_msgs.msg import StochasticMap
+    from rclpy.node import Node
+
+    from formation_localization.conversions import stochastic_map_from_msg
+    from formation_sim.map_server_node import MAP_QOS
+
+    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
+    proc = subprocess.Popen([sys.executable, '-m', 'formation_sim.map_server_node', '--ros-args',
+                             '-p', 'world:=office_door_opens'], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(2.0)  # the map is published before we subscribe
+        rclpy.init()
+        node = Node('map_probe')
+        got = []
+        node.create_subscription(StochasticMap, '/map/features', got.append, MAP_QOS)
+        t0 = time.monotonic()
+        while not got and time.monotonic() - t0 < 15.0:
+            rclpy.spin_once(node, timeout_sec=0.2)
+        node.destroy_node()
+        rclpy.shutdown()
+        assert got, 'no map received'
+        msg = got[0]
+        assert msg.header.frame_id == 'map' and msg.seed == 1 and 'office_door_opens' in msg.source
+        m = stochastic_map_from_msg(msg)
+        assert len(m.features) == len(msg.features) > 10
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def test_sim_node_topics_door_service_and_bad_commands(monkeypatch):
+    """Scans at 4 Hz in sim time, odom/ground truth stamped, set_door works, NaN cmd_vel counted."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', DOMAIN)
+    import math
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from formation_msgs.srv import SetDoor
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import LaserScan
+
+    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
+    proc = subprocess.Popen([sys.executable, '-m', 'formation_sim.sim_node', '--ros-args', '-p', 'robots:=2',
+                             '-p', 'world:=office_door_opens', '-p', 'real_time_factor:=4.0'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    rclpy.init()
+    node = Node('sim_probe')
+    try:
+        scans, hokuyo, odom, diags = [], [], [], []
+        node.create_subscription(LaserScan, '/robot1/scan', scans.append, qos_profile_sensor_data)
+        node.create_subscription(LaserScan, '/robot1/scan_hokuyo', hokuyo.append, qos_profile_sensor_data)
+        node.create_subscription(Odometry, '/robot0/odom', odom.append, 10)
+        node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+        cmd = node.create_publisher(Twist, '/robot0/cmd_vel', 10)
+        client = node.create_client(SetDoor, '/sim/set_door')
+        t0 = time.monotonic()
+        while len(scans) < 12 and time.monotonic() - t0 < 20.0:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        assert len(scans) >= 12, 'too few scans'
+        stamps = [s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in scans]
+        assert np.allclose(np.diff(stamps), 0.25, atol=1e-6)  # 4 Hz in sim time
+        assert len(scans[0].ranges) == 361 and scans[0].header.frame_id == 'robot1/base_link'
+        assert hokuyo and len(hokuyo[0].ranges) == 683
+        assert odom and odom[-1].header.frame_id == 'robot0/odom'
+        bad = Twist()
+        bad.linear.x = math.nan
+        for _ in range(3):
+            cmd.publish(bad)
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert client.wait_for_service(timeout_sec=10.0)
+        future = client.call_async(SetDoor.Request(door='door', open=True))
+        rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
+        assert future.result().success
+        future = client.call_async(SetDoor.Request(door='nope', open=True))
+        rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
+        assert not future.result().success
+        diags.clear()
+        values = {}
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 10.0:
+            rclpy.spin_once(node, timeout_sec=0.1)
+            sim_status = [s for d in diags for s in d.status if s.name == 'sim']
+            if sim_status:
+                values = {kv.key: kv.value for kv in sim_status[-1].values}
+                if values.get('robot0.cmd_rejected') == '3':
+                    break
+        assert values.get('robot0.cmd_rejected') == '3' and values.get('door.door') == 'open'
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def test_lockstep_holds_sim_until_commands_arrive(monkeypatch):
+    """With lockstep the sim waits after each scan for the robot's cmd_vel (or the timeout)."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', DOMAIN)
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from rclpy.node import Node
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import LaserScan
+
+    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
+    proc = subprocess.Popen([sys.executable, '-m', 'formation_sim.sim_node', '--ros-args', '-p', 'robots:=1',
+                             '-p', 'world:=office_door_opens', '-p', 'real_time_factor:=10.0',
+                             '-p', 'lockstep:=true', '-p', 'lockstep_timeout:=0.5'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    rclpy.init()
+    node = Node('lockstep_probe')
+    try:
+        scans = []
+        node.create_subscription(LaserScan, '/robot0/scan', scans.append, qos_profile_sensor_data)
+        cmd = node.create_publisher(Twist, '/robot0/cmd_vel', 10)
+        t0 = time.monotonic()
+        while not scans and time.monotonic() - t0 < 15.0:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert scans
+        # without commands: one 0.25 s scan cycle per 0.5 s timeout (10x would give 5 s sim in 2 s)
+        start = len(scans)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 2.0:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        idle = len(scans) - start
+        assert 2 <= idle <= 6
+        # answering every scan with a command: the sim runs at (up to) the requested factor
+        start = len(scans)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 2.0:
+            n = len(scans)
+            rclpy.spin_once(node, timeout_sec=0.05)
+            if len(scans) > n:
+                cmd.publish(Twist())
+        assert len(scans) - start > 3 * idle
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        proc.terminate()
+        proc.wait(timeout=10)
