@@ -26,6 +26,7 @@ setup(
         'console_scripts': [
             'leader = formation_control.leader_node:main',
             'follower = formation_control.follower_node:main',
+            'scenarios = formation_control.scenarios_cli:main',
         ],
     },
 )

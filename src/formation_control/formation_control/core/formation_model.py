@@ -122,3 +122,15 @@ def leader_centric_from_absolute(poses: np.ndarray, covariance: np.ndarray | Non
 def odometry_increment(previous_odom_pose: np.ndarray, odom_pose: np.ndarray) -> np.ndarray:
     """Return the pose change between two odometry poses, in the earlier robot frame."""
     return se2.relative(previous_odom_pose, odom_pose)
+
+
+def unicycle_increment(v: np.ndarray | float, omega: np.ndarray | float, dt: float) -> np.ndarray:
+    """Return the exact pose increment (..., 3) of a unicycle driving (v, omega) for dt, in its own frame."""
+    v = np.asarray(v, dtype=float)
+    omega = np.asarray(omega, dtype=float)
+    dth = omega * dt
+    small = np.abs(dth) < 1e-9
+    safe = np.where(small, 1.0, omega)
+    dx = np.where(small, v * dt, v / safe * np.sin(dth))
+    dy = np.where(small, 0.5 * v * dt * dth, v / safe * (1.0 - np.cos(dth)))
+    return np.stack([dx, dy, dth], axis=-1)

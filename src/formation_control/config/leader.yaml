@@ -1,0 +1,42 @@
+# Leader node (formation_control leader): pure pursuit on /planning/local_path.
+# Load with: ros2 run formation_control leader --ros-args --params-file leader.yaml
+/**:
+  ros__parameters:
+    robot_id: robot0            # the leader (first id of /formation/state)
+    spacing: 1.5                # formation side length [m] (= office_door spawn spacing; shape from the robot count)
+    rate: 10.0                  # control rate [Hz]
+    stale_timeout: 1.0          # formation state older than this stops the leader [s]
+    scan_timeout: 1.0           # scan older than this stops the leader [s]
+    moving_lag: 0.4             # scan-differencing baseline for moving obstacles [s]
+    laser_x: 0.0                # laser position ahead of base_link [m]
+    path_topic: /planning/local_path
+    state_topic: /formation/state
+    scan_topic: ''              # empty: /<robot_id>/scan
+    cmd_vel_topic: ''           # empty: /<robot_id>/cmd_vel
+    status_topic: /mission/leader_status   # MissionStatus; REACHED at the goal
+    # Pure pursuit and slow-down
+    lookahead: 1.2              # carrot distance [m]
+    v_nominal: 0.5              # cruise speed [m/s]
+    goal_tolerance: 0.3         # goal reached within this distance [m]
+    slowdown_radius: 1.5        # speed ramps down within this distance of the goal [m]
+    stretch_start: 0.3          # shape error where slowing starts [m]
+    stretch_stop: 1.5           # shape error where the speed factor reaches stretch_min_factor [m]
+    stretch_min_factor: 0.2     # [1]
+    stretch_halt: 3.0           # shape error beyond which the leader waits [m]
+    turn_in_place: 1.2          # carrot bearing beyond which the leader turns in place [rad]
+    b_track: 2.0                # damper towards the pursuit velocity [N s/m]
+    # Obstacle repulsion and limits (same model as the followers)
+    k_repulsion: 0.4
+    influence_radius: 0.6
+    f_repulsion_max: 3.0
+    k_moving: 0.8
+    moving_influence: 1.2
+    robot_radius: 0.4           # footprint disc [m] (= the sim's collision disc)
+    k_heading: 1.0              # heading gain [1/s]
+    v_max: 0.7                  # Pioneer 3-AT [m/s] (FACTS.md)
+    v_reverse_max: 0.3          # [m/s]
+    omega_max: 2.443            # 140 deg/s [rad/s]
+    a_max: 0.5                  # [m/s^2]
+    alpha_max: 1.75             # [rad/s^2]
+    d_slow: 0.5                 # guard slow clearance [m]
+    d_stop: 0.1                 # guard stop clearance [m]

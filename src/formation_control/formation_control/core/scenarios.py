@@ -1,0 +1,122 @@
+"""Reference scenarios of the spring-damper formation (paper section 4.3) with their metrics.
+
+Each runs ``simulate_formation`` for a 3-robot triangle (side 2.0 m, so
+2.0 m wide) starting at the origin heading +x along the path y = 0, and
+returns metrics computed from the simulated ground truth: minimum
+clearance to obstacles and between robots, shape error, and where the
+shape is recovered (shape error below RECOVERED_ERROR).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from formation_control.core.simulation import (SimulationResult, disc_points, settling_time,
+                                               simulate_formation, wall_points)
+from formation_control.core.spring_damper import Formation
+
+SPACING = 2.0          # triangle side [m]
+RECOVERED_ERROR = 0.2  # shape error below which the shape counts as recovered [m] (10 % of the side)
+PATH = np.array([[0.0, 0.0], [30.0, 0.0]])
+
+
+def triangle_start(spacing: float = SPACING) -> tuple[Formation, np.ndarray]:
+    """Return the triangle formation and its rest poses (3,3) at the origin heading +x."""
+    formation = Formation.regular(3, spacing)
+    poses = np.zeros((3, 3))
+    poses[:, :2] = formation.offsets
+    return formation, poses
+
+
+def corridor_points(x0: float, x1: float, width: float, depth: float = 4.0) -> np.ndarray:
+    """Return wall points of a corridor of the given width [m] from x0 to x1 through a wall of both sides."""
+    h = width / 2.0
+    return np.concatenate([wall_points(x0, h, x0, depth), wall_points(x0, -h, x0, -depth),
+                           wall_points(x0, h, x1, h), wall_points(x0, -h, x1, -h),
+                           wall_points(x1, h, x1, depth), wall_points(x1, -h, x1, -depth)])
+
+
+def recovery(result: SimulationResult, x_exit: float) -> dict:
+    """Return where the shape recovered after every robot passed x_exit: leader distance [m] and time [s]."""
+    passed = np.all(result.poses[:, :, 0] > x_exit + 0.35, axis=1)
+    if not np.any(passed):
+        return {'recovered': False, 'recovery_distance': float('inf'), 'recovery_time': float('inf')}
+    k0 = int(np.argmax(passed))
+    ok = np.nonzero(result.shape_error[k0:] < RECOVERED_ERROR)[0]
+    if ok.size == 0:
+        return {'recovered': False, 'recovery_distance': float('inf'), 'recovery_time': float('inf')}
+    k1 = k0 + int(ok[0])
+    dist = float(np.hypot(*(result.poses[k1, 0, :2] - result.poses[k0, 0, :2])))
+    return {'recovered': True, 'recovery_distance': dist,
+            'recovery_time': float(result.t[k1] - result.t[k0])}
+
+
+def _metrics(result: SimulationResult) -> dict:
+    return {'min_clearance': float(np.min(result.clearance)),
+            'min_robot_distance': float(np.min(result.robot_distance)),
+            'max_shape_error': float(np.max(result.shape_error)),
+            'final_shape_error': float(result.shape_error[-1]),
+            'reached': bool(result.reached), 'duration': float(result.t[-1]),
+            'guard_stops': int(result.guard_stops)}
+
+
+def run_free_space(displacement: np.ndarray = np.array([[0.6, 0.4], [-0.5, -0.3]]),
+                   duration: float = 30.0) -> dict:
+    """Perturb the followers of a standing triangle; return settling time (5 %) and overshoot."""
+    formation, poses = triangle_start()
+    poses[1:, :2] += displacement
+    result = simulate_formation(formation, poses, None, duration)
+    e0 = float(np.sqrt(np.mean(np.sum(displacement ** 2, axis=1))))
+    overshoot = 0.0
+    for i, d in enumerate(displacement, start=1):
+        along = (result.poses[:, i, :2] - formation.offsets[i]) @ (d / np.linalg.norm(d))
+        overshoot = max(overshoot, float(-np.min(along)) / float(np.linalg.norm(d)))
+    return {'initial_error': e0, 'settling_time': settling_time(result.t, result.shape_error, e0),
+            'overshoot': max(overshoot, 0.0), 'final_error': float(result.shape_error[-1]), 'result': result}
+
+
+def run_corridor(width: float = 1.6, x0: float = 6.0, x1: float = 14.0, duration: float = 80.0) -> dict:
+    """Drive the triangle through a corridor narrower than itself; return metrics."""
+    formation, poses = triangle_start()
+    walls = corridor_points(x0, x1, width)
+    result = simulate_formation(formation, poses, PATH, duration, obstacles=lambda t: walls)
+    inside = (result.poses[:, :, 0] > x0 + 1.0) & (result.poses[:, :, 0] < x1 - 1.0)
+    max_lateral_inside = float(np.max(np.abs(result.poses[:, :, 1])[inside])) if np.any(inside) else 0.0
+    return {**_metrics(result), **recovery(result, x1), 'max_lateral_inside': max_lateral_inside,
+            'result': result}
+
+
+def run_door(width: float = 1.0, x_wall: float = 8.0, thickness: float = 0.1, duration: float = 80.0) -> dict:
+    """Drive the triangle through a door of the given width in a wall across the path; return metrics."""
+    formation, poses = triangle_start()
+    h, x1 = width / 2.0, x_wall + thickness
+    walls = np.concatenate([wall_points(x_wall, h, x_wall, 5.0), wall_points(x1, h, x1, 5.0),
+                            wall_points(x_wall, h, x1, h), wall_points(x_wall, -h, x_wall, -5.0),
+                            wall_points(x1, -h, x1, -5.0), wall_points(x_wall, -h, x1, -h)])
+    result = simulate_formation(formation, poses, PATH, duration, obstacles=lambda t: walls)
+    # One at a time: at no step are two robots inside the door opening together.
+    in_door = (result.poses[:, :, 0] > x_wall - 0.35) & (result.poses[:, :, 0] < x1 + 0.35)
+    return {**_metrics(result), **recovery(result, x1),
+            'max_robots_in_door': int(np.max(np.sum(in_door, axis=1))), 'result': result}
+
+
+def run_person(t_cross: float, x_cross: float = 6.0, direction: float = 1.0, speed: float = 0.5,
+               radius: float = 0.3, duration: float = 80.0) -> dict:
+    """A person (disc) walks across the path at x_cross, on y = 0 at t_cross [s]; return metrics.
+
+    Recovery is measured from the peak of the shape error to the time after
+    which it stays below RECOVERED_ERROR (leader distance travelled meanwhile).
+    """
+    formation, poses = triangle_start()
+
+    def person(t: float) -> np.ndarray:
+        return disc_points(np.array([x_cross, direction * speed * (t - t_cross)]), radius)
+
+    result = simulate_formation(formation, poses, PATH, duration, obstacles=person)
+    peak = int(np.argmax(result.shape_error))
+    above = np.nonzero(result.shape_error > RECOVERED_ERROR)[0]
+    settled = int(above[-1]) + 1 if above.size else 0
+    recovered = settled < result.t.size
+    return {**_metrics(result), 'recovered': bool(recovered),
+            'recovery_time': float(result.t[settled] - result.t[peak]) if recovered else float('inf'),
+            'recovery_distance': float(np.hypot(*(result.poses[settled, 0, :2] - result.poses[peak, 0, :2])))
+            if recovered else float('inf'), 'result': result}

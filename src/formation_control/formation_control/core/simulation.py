@@ -1,0 +1,155 @@
+"""Closed-loop kinematic simulation of the formation (unicycles + spring-damper + guard) for tests and tuning.
+
+Every robot senses the obstacle points within ``sensor_range`` of it (no
+occlusion, full circle: an idealised scan) in its own frame; the leader runs
+pure pursuit on the path with the stretch slow-down, the followers the
+spring-damper strategy; every command passes the safety guard and is
+integrated exactly as a unicycle arc (formation_model.unicycle_increment).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from formation_control.core import se2
+from formation_control.core.formation_model import unicycle_increment
+from formation_control.core.leader_strategy import LeaderParams, leader_step
+from formation_control.core.safety import GuardParams, guard_command
+from formation_control.core.spring_damper import (Formation, SpringDamperParams, admissible_shape_error,
+                                                  column_offsets, follower_step, moving_points,
+                                                  robot_velocity, saturate_command,
+                                                  shape_error)
+
+
+@dataclass
+class SimulationResult:
+    """Trajectories: t (T,), poses (T,n,3), commands (T,n,2), shape_error (T,), clearance (T,n) [m]."""
+
+    t: np.ndarray
+    poses: np.ndarray
+    commands: np.ndarray
+    shape_error: np.ndarray
+    clearance: np.ndarray
+    robot_distance: np.ndarray
+    reached: bool
+    clamped: int = 0
+    guard_stops: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+def obstacle_clearance(positions: np.ndarray, points: np.ndarray, robot_radius: float) -> np.ndarray:
+    """Return each robot's distance (n,) from its footprint disc to the closest point (m,2); inf if none."""
+    if points.shape[0] == 0:
+        return np.full(positions.shape[0], np.inf)
+    d = positions[:, None, :] - points[None, :, :]
+    return np.sqrt(np.min(np.sum(d ** 2, axis=2), axis=1)) - robot_radius
+
+
+def local_points(pose: np.ndarray, points: np.ndarray, sensor_range: float) -> np.ndarray:
+    """Return the world points (m,2) within sensor_range of pose, in the robot frame (k,2)."""
+    rel = points - pose[:2]
+    keep = np.sum(rel ** 2, axis=1) <= sensor_range ** 2
+    rel = rel[keep]
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    return np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1)
+
+
+def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np.ndarray | None,
+                       duration: float, dt: float = 0.1,
+                       obstacles: Callable[[float], np.ndarray] | None = None,
+                       params: SpringDamperParams = SpringDamperParams(),
+                       leader_params: LeaderParams = LeaderParams(),
+                       guard: GuardParams = GuardParams(),
+                       sensor_range: float = 4.0, moving_lag: int = 4) -> SimulationResult:
+    """Simulate the closed loop for ``duration`` [s]; path None keeps the leader still.
+
+    Moving obstacle points are found by differencing each robot's scan with
+    its scan ``moving_lag`` steps earlier (moving_points).
+    """
+    poses = np.array(initial_poses, dtype=float)
+    n = poses.shape[0]
+    steps = int(round(duration / dt))
+    cmds = np.zeros((n, 2))
+    out_t, out_p, out_c, out_e, out_cl, out_rd = [], [], [], [], [], []
+    clamped = stops = 0
+    reached = False
+    column = column_offsets(n, float(np.min(formation.d0)) if formation.d0.size else 1.0)
+    blends = np.ones(n)
+    virtual = np.zeros((n, 2))
+    out_b = []
+    history: list = []
+    for k in range(steps):
+        t = k * dt
+        pts = obstacles(t) if obstacles is not None else np.zeros((0, 2))
+        rel = se2.relative(poses[0], poses)[:, :2]
+        err = admissible_shape_error(rel, formation, column)
+        velocities = np.stack([robot_velocity(poses[i], cmds[i]) for i in range(n)])
+        new = np.zeros((n, 2))
+        scans = [local_points(poses[i], pts, sensor_range) for i in range(n)]
+        lag = min(len(history), moving_lag)
+        if lag > 0:
+            old_poses, old_scans = history[-lag]
+            moving = [moving_points(scans[i], old_scans[i], se2.relative(old_poses[i], poses[i]), lag * dt, params)
+                      for i in range(n)]
+        else:
+            moving = [None] * n
+        history.append((poses.copy(), scans))
+        del history[:-moving_lag]
+        if path is not None and not reached:
+            v, w, reached, c, virtual[0] = leader_step(path, poses[0], err, scans[0], cmds[0], virtual[0], dt,
+                                                       leader_params, params, moving[0])
+        else:
+            v, w, c = saturate_command(0.0, 0.0, cmds[0], dt, params)
+        clamped += c
+        v, w, state, _ = guard_command(v, w, scans[0], guard)
+        stops += int(state == 2)
+        new[0] = v, w
+        for i in range(1, n):
+            scan = scans[i]
+            v, w, c, virtual[i], blends[i] = follower_step(i, poses, velocities, cmds[0, 1], formation,
+                                                           column, scan, cmds[i], virtual[i], blends[i],
+                                                           dt, params, moving[i])
+            clamped += c
+            v, w, state, _ = guard_command(v, w, scan, guard)
+            stops += int(state == 2)
+            new[i] = v, w
+        cmds = new
+        poses = se2.compose(poses, unicycle_increment(cmds[:, 0], cmds[:, 1], dt))
+        out_t.append(t + dt)
+        out_p.append(poses.copy())
+        out_c.append(cmds.copy())
+        rel = se2.relative(poses[0], poses)[:, :2]
+        out_e.append(shape_error(rel, formation.offsets))
+        out_b.append(blends.copy())
+        out_cl.append(obstacle_clearance(poses[:, :2], pts, guard.robot_radius))
+        dd = np.hypot(*(poses[:, None, :2] - poses[None, :, :2]).transpose(2, 0, 1))
+        out_rd.append(np.min(dd[np.triu_indices(n, 1)]) if n > 1 else np.inf)
+    return SimulationResult(np.array(out_t), np.array(out_p), np.array(out_c), np.array(out_e),
+                            np.array(out_cl), np.array(out_rd), reached, clamped, stops,
+                            {'blend': np.array(out_b)})
+
+
+def settling_time(t: np.ndarray, error: np.ndarray, initial_error: float, fraction: float = 0.05) -> float:
+    """Return the first time after which error stays below fraction·initial_error (inf if never)."""
+    above = np.nonzero(error > fraction * initial_error)[0]
+    if above.size == 0:
+        return float(t[0])
+    if above[-1] == error.size - 1:
+        return float('inf')
+    return float(t[above[-1] + 1])
+
+
+def wall_points(x0: float, y0: float, x1: float, y1: float, spacing: float = 0.02) -> np.ndarray:
+    """Return points (k,2) every ``spacing`` [m] along the segment (x0,y0)-(x1,y1)."""
+    length = float(np.hypot(x1 - x0, y1 - y0))
+    s = np.linspace(0.0, 1.0, max(2, int(np.ceil(length / spacing)) + 1))
+    return np.stack([x0 + s * (x1 - x0), y0 + s * (y1 - y0)], axis=1)
+
+
+def disc_points(center: np.ndarray, radius: float, spacing: float = 0.02) -> np.ndarray:
+    """Return points (k,2) on a circle of the given radius around center."""
+    k = max(8, int(np.ceil(2 * np.pi * radius / spacing)))
+    a = np.linspace(0.0, 2 * np.pi, k, endpoint=False)
+    return np.stack([center[0] + radius * np.cos(a), center[1] + radius * np.sin(a)], axis=1)

@@ -1,0 +1,232 @@
+"""Follower node (paper Algorithm 2): spring-damper command from the leader's formation state + own scan.
+
+One process per follower (parameter robot_id). Subscribes /formation/state
+(the leader's improved localization) and /<robot>/scan; publishes
+/<robot>/cmd_vel at a fixed rate and /diagnostics at 1 Hz. A missing,
+stale (older than stale_timeout), non-finite, non-SPD or foreign state, or
+a stale scan, makes it publish zero velocity and say why: it never drives
+on old data.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from formation_msgs.msg import FormationState
+from geometry_msgs.msg import Twist
+from rclpy.node import Node
+from sensor_msgs.msg import LaserScan
+
+from formation_control.core import se2
+from formation_control.core.safety import GuardState, guard_command, scan_to_points
+from formation_control.core.spring_damper import (Formation, cap_norm, column_offsets, follower_step,
+                                                  moving_points)
+from formation_control.core.state_check import StateRejected, check_formation_state
+from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, SCAN_QOS,
+                                          STATE_QOS, WARN_THROTTLE, ConfigError, declare,
+                                          declare_controller_params, diagnostic_array, run,
+                                          stamp_seconds, twist)
+
+SCAN_HISTORY = 20  # scans kept for moving-obstacle differencing [1]
+VELOCITY_FILTER = 0.5  # weight of the newest finite-difference velocity [1]
+MAX_ESTIMATED_SPEED = 1.5  # bound of a finite-difference robot speed [m/s] (2x the Pioneer limit)
+
+
+class FollowerNode(Node):
+    """Decentralised follower controller of one robot."""
+
+    def __init__(self) -> None:
+        super().__init__('follower')
+        self._robot_id = str(declare(self, 'robot_id', 'robot1', 'this follower, e.g. robot1 (not the leader)'))
+        if not self._robot_id:
+            raise ConfigError('parameter robot_id must not be empty')
+        self._spacing = float(declare(self, 'spacing', 1.5, 'formation side length [m]'))
+        self._rate = float(declare(self, 'rate', 10.0, 'control rate [Hz]'))
+        self._stale_timeout = float(declare(self, 'stale_timeout', 1.0,
+                                            'formation state older than this stops the robot [s]'))
+        self._scan_timeout = float(declare(self, 'scan_timeout', 1.0, 'scan older than this stops the robot [s]'))
+        self._moving_lag = float(declare(self, 'moving_lag', 0.4,
+                                         'scan differencing baseline for moving obstacles [s]'))
+        self._laser_x = float(declare(self, 'laser_x', 0.0, 'laser position ahead of base_link [m]'))
+        self._robot_margin = float(declare(self, 'robot_filter_margin', 0.15,
+                                           'scan points this close to a teammate footprint are the teammate [m]'))
+        state_topic = str(declare(self, 'state_topic', '/formation/state', 'formation state topic'))
+        scan_topic = str(declare(self, 'scan_topic', '', 'scan topic; empty: /<robot_id>/scan'))
+        cmd_topic = str(declare(self, 'cmd_vel_topic', '', 'command topic; empty: /<robot_id>/cmd_vel'))
+        for name in ('spacing', 'rate', 'stale_timeout', 'scan_timeout', 'moving_lag'):
+            value = getattr(self, '_' + name)
+            if not (np.isfinite(value) and value > 0.0):
+                raise ConfigError(f'parameter {name} must be > 0, got {value}')
+        self._params, self._guard = declare_controller_params(self)
+        self._dt = 1.0 / self._rate
+
+        self._state = None            # CheckedState of the last valid state
+        self._state_rx = -np.inf      # node-clock time of its reception [s]
+        self._state_stamp = -np.inf   # its header stamp [s]
+        self._reject_reason = 'missing'
+        self._velocities = None       # (m,2) finite-difference velocities [m/s]
+        self._leader_omega = 0.0
+        self._scans: deque = deque(maxlen=SCAN_HISTORY)  # (stamp, own pose or None, points (k,2))
+        self._scan_rx = -np.inf
+        self._cmd = np.zeros(2)
+        self._u = np.zeros(2)
+        self._blend = 1.0
+        self._shape_n = 0
+        self._counters = {k: 0 for k in (
+            'states_received', 'states_accepted', 'rejected_malformed', 'rejected_nonfinite',
+            'rejected_covariance_not_spd', 'rejected_missing_robot_id', 'stopped_missing', 'stopped_stale',
+            'stopped_rejected', 'stopped_scan', 'commands', 'clamped', 'guard_slow', 'guard_stop',
+            'scans_received', 'stale_events')}
+        self._stop_reason = 'missing'
+        self._was_stopped = True
+
+        self._cmd_pub = self.create_publisher(Twist, cmd_topic or f'/{self._robot_id}/cmd_vel', COMMAND_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self.create_subscription(FormationState, state_topic, self._on_state, STATE_QOS)
+        self.create_subscription(LaserScan, scan_topic or f'/{self._robot_id}/scan', self._on_scan, SCAN_QOS)
+        self.create_timer(self._dt, self._on_control_tick)
+        self.create_timer(DIAGNOSTICS_PERIOD, self._on_diagnostics_tick)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_state(self, msg: FormationState) -> None:
+        """Validate and keep a formation state; a bad one stops the robot until a good one arrives."""
+        self._counters['states_received'] += 1
+        try:
+            checked = check_formation_state(list(msg.robot_ids), np.asarray(msg.state),
+                                            np.asarray(msg.covariance), self._robot_id)
+            if checked.robot_ids[0] == self._robot_id:
+                raise StateRejected('malformed', f'{self._robot_id} is the leader in this state')
+        except StateRejected as exc:
+            self._counters[f'rejected_{exc.reason}'] += 1
+            self._reject_reason = exc.reason
+            self._state = None
+            self.get_logger().warn(f'formation state rejected ({exc}); stopping',
+                                   throttle_duration_sec=WARN_THROTTLE)
+            return
+        stamp = stamp_seconds(msg.header.stamp)
+        if self._state is not None and self._state.robot_ids == checked.robot_ids:
+            dt = stamp - self._state_stamp
+            if 1e-3 < dt < self._stale_timeout:
+                vel = (checked.poses[:, :2] - self._state.poses[:, :2]) / dt
+                # A relocalisation jump is not a velocity: bound what the dampers may see.
+                vel = cap_norm(vel, MAX_ESTIMATED_SPEED)
+                omega = float(se2.wrap_angle(checked.poses[0, 2] - self._state.poses[0, 2])) / dt
+                prev = self._velocities if self._velocities is not None else vel
+                self._velocities = VELOCITY_FILTER * vel + (1.0 - VELOCITY_FILTER) * prev
+                self._leader_omega = VELOCITY_FILTER * omega + (1.0 - VELOCITY_FILTER) * self._leader_omega
+        else:
+            self._velocities = np.zeros((len(checked.robot_ids), 2))
+            self._leader_omega = 0.0
+        self._state = checked
+        self._state_stamp = stamp
+        self._state_rx = self._now()
+        self._counters['states_accepted'] += 1
+
+    def _on_scan(self, msg: LaserScan) -> None:
+        """Keep the scan as points in base_link, with this robot's pose at the time."""
+        self._counters['scans_received'] += 1
+        pts = scan_to_points(np.asarray(msg.ranges), msg.angle_min, msg.angle_increment,
+                             msg.range_min, msg.range_max)
+        pts[:, 0] += self._laser_x
+        own = None
+        if self._state is not None:
+            own = self._state.poses[self._state.robot_ids.index(self._robot_id)].copy()
+        self._scans.append((stamp_seconds(msg.header.stamp), own, pts))
+        self._scan_rx = self._now()
+
+    def _stop(self, reason: str, detail: str) -> None:
+        self._counters[f'stopped_{reason}'] += 1
+        if reason == 'stale' and (not self._was_stopped or self._stop_reason != 'stale'):
+            self._counters['stale_events'] += 1
+        self._was_stopped, self._stop_reason = True, reason
+        self._cmd[:] = 0.0
+        self._u[:] = 0.0
+        self._cmd_pub.publish(twist(0.0, 0.0))
+        self.get_logger().warn(f'{self._robot_id} stopped: {detail}', throttle_duration_sec=WARN_THROTTLE)
+
+    def _on_control_tick(self) -> None:
+        """Publish this follower's command (zero if the state or scan cannot be trusted)."""
+        now = self._now()
+        if self._state is None:
+            if self._reject_reason == 'missing':
+                self._stop('missing', 'no formation state yet')
+            else:
+                self._stop('rejected', f'last formation state rejected ({self._reject_reason})')
+            return
+        age = max(now - self._state_rx, now - self._state_stamp)
+        if age > self._stale_timeout:
+            self._stop('stale', f'formation state is {age:.2f} s old (> {self._stale_timeout} s)')
+            return
+        if not self._scans or now - self._scan_rx > self._scan_timeout:
+            self._stop('scan', 'no recent scan for the safety guard')
+            return
+        state = self._state
+        index = state.robot_ids.index(self._robot_id)
+        n = len(state.robot_ids)
+        if n != self._shape_n:
+            self._shape = Formation.regular(n, self._spacing)
+            self._column = column_offsets(n, self._spacing)
+            self._shape_n = n
+        stamp, _, points = self._scans[-1]
+        points = self._without_teammates(points, state.poses, index)
+        moving = self._moving_mask(points, stamp, state.poses[index])
+        v, w, clamped, self._u, self._blend = follower_step(
+            index, state.poses, self._velocities, self._leader_omega, self._shape, self._column, points,
+            self._cmd, self._u, self._blend, self._dt, self._params, moving)
+        v, w, guard_state, _ = guard_command(v, w, points, self._guard)
+        # Last line of defence: whatever the controller returned, never publish beyond the limits.
+        v_safe = float(np.clip(v, -self._params.v_reverse_max, self._params.v_max))
+        w_safe = float(np.clip(w, -self._params.omega_max, self._params.omega_max))
+        clamped = clamped or v_safe != v or w_safe != w or not np.isfinite(v + w)
+        v, w = (v_safe, w_safe) if np.isfinite(v_safe + w_safe) else (0.0, 0.0)
+        self._counters['clamped'] += int(clamped)
+        self._counters['guard_slow'] += int(guard_state == GuardState.SLOW)
+        self._counters['guard_stop'] += int(guard_state == GuardState.STOP)
+        self._counters['commands'] += 1
+        self._cmd[:] = v, w
+        self._was_stopped = False
+        self._stop_reason = ''
+        self._cmd_pub.publish(twist(v, w))
+
+    def _without_teammates(self, points: np.ndarray, poses: np.ndarray, index: int) -> np.ndarray:
+        """Drop scan points on teammates' footprints (they repel through the state, not twice)."""
+        if points.shape[0] == 0 or poses.shape[0] < 2:
+            return points
+        others = np.delete(poses, index, axis=0)
+        rel = se2.relative(poses[index], others)[:, :2]
+        d2 = np.sum((points[:, None, :] - rel[None, :, :]) ** 2, axis=2)
+        near = np.any(d2 < (self._params.robot_radius + self._robot_margin) ** 2, axis=1)
+        return points[~near]
+
+    def _moving_mask(self, points: np.ndarray, stamp: float, pose_now: np.ndarray) -> np.ndarray | None:
+        """Flag points that moved since the scan about moving_lag earlier (None if no such scan)."""
+        for old_stamp, old_pose, old_points in reversed(self._scans):
+            if stamp - old_stamp >= self._moving_lag and old_pose is not None:
+                increment = se2.relative(old_pose, pose_now)
+                return moving_points(points, old_points, increment, stamp - old_stamp, self._params)
+        return None
+
+    def _on_diagnostics_tick(self) -> None:
+        """Publish the counters and whether the robot is driving or stopped (and why)."""
+        if self._was_stopped:
+            level, text = DiagnosticStatus.WARN, f'stopped: {self._stop_reason}'
+        else:
+            level, text = DiagnosticStatus.OK, 'driving'
+        values = dict(self._counters)
+        values.update({'robot_id': self._robot_id, 'stop_reason': self._stop_reason,
+                       'shape_blend': f'{self._blend:.2f}', 'v': f'{self._cmd[0]:.3f}',
+                       'omega': f'{self._cmd[1]:.3f}'})
+        self._diag_pub.publish(diagnostic_array(self, f'formation_control/follower/{self._robot_id}',
+                                                level, text, values))
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run one follower until shutdown."""
+    run('follower', FollowerNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,271 @@
+"""Leader node (paper Algorithm 1, LeaderNavigationStrategy + moveLeader).
+
+Follows /planning/local_path (nav_msgs/Path, map frame) with pure pursuit
+(core.leader_strategy.leader_step), slows down when the formation is
+stretched (shape error of /formation/state against the admissible shapes),
+yields to obstacles of its own /robot0/scan, stops at the goal, and runs the
+minimum-clearance guard last. Publishes /robot0/cmd_vel at a fixed rate,
+formation_msgs/MissionStatus on /mission/leader_status (REACHED at the goal;
+a topic of its own, since the planners publish /mission/status) and
+/diagnostics. Stale or invalid state: zero velocity, reported.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from formation_msgs.msg import FormationState, MissionStatus
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Path
+from rclpy.node import Node
+from sensor_msgs.msg import LaserScan
+
+from formation_control.core import se2
+from formation_control.core.leader_strategy import LeaderParams, carrot_point, leader_step
+from formation_control.core.safety import GuardState, guard_command, scan_to_points
+from formation_control.core.spring_damper import Formation, admissible_shape_error, column_offsets, moving_points
+from formation_control.core.state_check import StateRejected, check_formation_state
+from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, SCAN_QOS,
+                                          STATE_QOS, WARN_THROTTLE, ConfigError, declare,
+                                          declare_controller_params, diagnostic_array, run,
+                                          stamp_seconds, twist)
+
+SCAN_HISTORY = 20  # scans kept for moving-obstacle differencing [1]
+
+
+class LeaderNode(Node):
+    """Leader controller: path following with the formation's stretch slow-down and the guard."""
+
+    def __init__(self) -> None:
+        super().__init__('leader')
+        self._robot_id = str(declare(self, 'robot_id', 'robot0', 'the leader robot (first id of the state)'))
+        self._spacing = float(declare(self, 'spacing', 1.5, 'formation side length [m]'))
+        self._rate = float(declare(self, 'rate', 10.0, 'control rate [Hz]'))
+        self._stale_timeout = float(declare(self, 'stale_timeout', 1.0,
+                                            'formation state older than this stops the leader [s]'))
+        self._scan_timeout = float(declare(self, 'scan_timeout', 1.0, 'scan older than this stops the leader [s]'))
+        self._moving_lag = float(declare(self, 'moving_lag', 0.4, 'scan differencing baseline [s]'))
+        self._laser_x = float(declare(self, 'laser_x', 0.0, 'laser position ahead of base_link [m]'))
+        defaults = LeaderParams()
+        leader_values = {
+            'lookahead': declare(self, 'lookahead', defaults.lookahead, 'pure-pursuit carrot distance [m]'),
+            'v_nominal': declare(self, 'v_nominal', defaults.v_nominal, 'cruise speed [m/s]'),
+            'goal_tolerance': declare(self, 'goal_tolerance', defaults.goal_tolerance,
+                                      'goal reached within this distance [m]'),
+            'slowdown_radius': declare(self, 'slowdown_radius', defaults.slowdown_radius,
+                                       'speed ramps down within this distance of the goal [m]'),
+            'stretch_start': declare(self, 'stretch_start', defaults.stretch_start,
+                                     'shape error where slowing starts [m]'),
+            'stretch_stop': declare(self, 'stretch_stop', defaults.stretch_stop,
+                                    'shape error where the speed reaches stretch_min_factor [m]'),
+            'stretch_min_factor': declare(self, 'stretch_min_factor', defaults.stretch_min_factor,
+                                          'speed factor at stretch_stop [1]'),
+            'stretch_halt': declare(self, 'stretch_halt', defaults.stretch_halt,
+                                    'shape error beyond which the leader waits [m]'),
+            'turn_in_place': declare(self, 'turn_in_place', defaults.turn_in_place,
+                                     'carrot bearing beyond which the leader turns in place [rad]'),
+            'b_track': declare(self, 'b_track', defaults.b_track, 'pursuit velocity damper [N s/m]'),
+        }
+        path_topic = str(declare(self, 'path_topic', '/planning/local_path', 'path to follow (map frame)'))
+        state_topic = str(declare(self, 'state_topic', '/formation/state', 'formation state topic'))
+        scan_topic = str(declare(self, 'scan_topic', '', 'scan topic; empty: /<robot_id>/scan'))
+        cmd_topic = str(declare(self, 'cmd_vel_topic', '', 'command topic; empty: /<robot_id>/cmd_vel'))
+        status_topic = str(declare(self, 'status_topic', '/mission/leader_status', 'MissionStatus topic'))
+        for name in ('spacing', 'rate', 'stale_timeout', 'scan_timeout', 'moving_lag'):
+            value = getattr(self, '_' + name)
+            if not (np.isfinite(value) and value > 0.0):
+                raise ConfigError(f'parameter {name} must be > 0, got {value}')
+        try:
+            self._leader = LeaderParams(**{k: float(v) for k, v in leader_values.items()})
+            self._leader.validate()
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        self._params, self._guard = declare_controller_params(self)
+        self._dt = 1.0 / self._rate
+
+        self._path = None
+        self._state = None
+        self._state_rx = self._state_stamp = -np.inf
+        self._reject_reason = 'missing'
+        self._scans: deque = deque(maxlen=SCAN_HISTORY)
+        self._scan_rx = -np.inf
+        self._cmd = np.zeros(2)
+        self._u = np.zeros(2)
+        self._reached_goal = None
+        self._segment = 0
+        self._shape_err = 0.0
+        self._shape_n = 0
+        self._status_text = 'no path'
+        self._counters = {k: 0 for k in (
+            'paths_received', 'paths_rejected', 'states_received', 'states_accepted', 'rejected_malformed',
+            'rejected_nonfinite', 'rejected_covariance_not_spd', 'rejected_missing_robot_id', 'stopped_missing',
+            'stopped_stale', 'stopped_rejected', 'stopped_scan', 'stopped_no_path', 'commands', 'clamped',
+            'guard_slow', 'guard_stop', 'goals_reached')}
+
+        self._cmd_pub = self.create_publisher(Twist, cmd_topic or f'/{self._robot_id}/cmd_vel', COMMAND_QOS)
+        self._status_pub = self.create_publisher(MissionStatus, status_topic, STATE_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self.create_subscription(Path, path_topic, self._on_path, STATE_QOS)
+        self.create_subscription(FormationState, state_topic, self._on_state, STATE_QOS)
+        self.create_subscription(LaserScan, scan_topic or f'/{self._robot_id}/scan', self._on_scan, SCAN_QOS)
+        self.create_timer(self._dt, self._on_control_tick)
+        self.create_timer(DIAGNOSTICS_PERIOD, self._on_diagnostics_tick)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_path(self, msg: Path) -> None:
+        """Keep the local path (map frame, finite points); an empty path stops the leader."""
+        self._counters['paths_received'] += 1
+        xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=float).reshape(-1, 2)
+        if msg.header.frame_id not in ('map', '') or not np.all(np.isfinite(xy)):
+            self._counters['paths_rejected'] += 1
+            self.get_logger().warn(f'path rejected (frame "{msg.header.frame_id}" or non-finite points)',
+                                   throttle_duration_sec=WARN_THROTTLE)
+            return
+        self._path = xy if xy.shape[0] else None
+        if self._path is not None and self._reached_goal is not None and \
+                np.hypot(*(self._path[-1] - self._reached_goal)) > self._leader.goal_tolerance:
+            self._reached_goal = None  # a new goal
+
+    def _on_state(self, msg: FormationState) -> None:
+        """Validate and keep the formation state."""
+        self._counters['states_received'] += 1
+        try:
+            checked = check_formation_state(list(msg.robot_ids), np.asarray(msg.state),
+                                            np.asarray(msg.covariance), self._robot_id)
+            if checked.robot_ids[0] != self._robot_id:
+                raise StateRejected('malformed', f'{self._robot_id} is not the first id of the state')
+        except StateRejected as exc:
+            self._counters[f'rejected_{exc.reason}'] += 1
+            self._reject_reason = exc.reason
+            self._state = None
+            self.get_logger().warn(f'formation state rejected ({exc}); stopping',
+                                   throttle_duration_sec=WARN_THROTTLE)
+            return
+        # The leader pose: absolute_poses[0] when present (same as state[0:3] by construction).
+        if len(msg.absolute_poses) == len(checked.robot_ids):
+            p0 = msg.absolute_poses[0]
+            if np.all(np.isfinite([p0.x, p0.y, p0.theta])):
+                checked.poses[0] = [p0.x, p0.y, p0.theta]
+        self._state = checked
+        self._state_stamp = stamp_seconds(msg.header.stamp)
+        self._state_rx = self._now()
+        self._counters['states_accepted'] += 1
+
+    def _on_scan(self, msg: LaserScan) -> None:
+        """Keep the scan as points in base_link with the leader pose at the time."""
+        pts = scan_to_points(np.asarray(msg.ranges), msg.angle_min, msg.angle_increment,
+                             msg.range_min, msg.range_max)
+        pts[:, 0] += self._laser_x
+        own = self._state.poses[0].copy() if self._state is not None else None
+        self._scans.append((stamp_seconds(msg.header.stamp), own, pts))
+        self._scan_rx = self._now()
+
+    def _stop(self, reason: str, detail: str) -> None:
+        self._counters[f'stopped_{reason}'] += 1
+        self._status_text = f'stopped: {detail}'
+        self._cmd[:] = 0.0
+        self._u[:] = 0.0
+        self._cmd_pub.publish(twist(0.0, 0.0))
+        if reason != 'no_path':
+            self.get_logger().warn(f'leader stopped: {detail}', throttle_duration_sec=WARN_THROTTLE)
+
+    def _on_control_tick(self) -> None:
+        """Publish the leader command and the mission status."""
+        now = self._now()
+        if self._state is None:
+            if self._reject_reason == 'missing':
+                self._stop('missing', 'no formation state yet')
+            else:
+                self._stop('rejected', f'last formation state rejected ({self._reject_reason})')
+            return self._publish_status(MissionStatus.IDLE)
+        age = max(now - self._state_rx, now - self._state_stamp)
+        if age > self._stale_timeout:
+            self._stop('stale', f'formation state is {age:.2f} s old (> {self._stale_timeout} s)')
+            return self._publish_status(MissionStatus.EXECUTING if self._path is not None else MissionStatus.IDLE)
+        if self._path is None:
+            self._stop('no_path', 'no path')
+            return self._publish_status(MissionStatus.IDLE)
+        if self._reached_goal is not None:
+            self._stop('no_path', 'goal reached')
+            return self._publish_status(MissionStatus.REACHED)
+        if not self._scans or now - self._scan_rx > self._scan_timeout:
+            self._stop('scan', 'no recent scan for the safety guard')
+            return self._publish_status(MissionStatus.EXECUTING)
+        state = self._state
+        n = len(state.robot_ids)
+        if n != self._shape_n:
+            self._shape = Formation.regular(n, self._spacing)
+            self._column = column_offsets(n, self._spacing)
+            self._shape_n = n
+        self._shape_err = admissible_shape_error(state.relative[:, :2], self._shape, self._column)
+        stamp, _, points = self._scans[-1]
+        points = self._without_teammates(points, state.poses)
+        moving = self._moving_mask(points, stamp, state.poses[0])
+        v, w, reached, clamped, self._u = leader_step(self._path, state.poses[0], self._shape_err, points,
+                                                      self._cmd, self._u, self._dt, self._leader,
+                                                      self._params, moving)
+        v, w, guard_state, _ = guard_command(v, w, points, self._guard)
+        v_safe = float(np.clip(v, -self._params.v_reverse_max, self._params.v_max))
+        w_safe = float(np.clip(w, -self._params.omega_max, self._params.omega_max))
+        clamped = clamped or v_safe != v or w_safe != w
+        v, w = (v_safe, w_safe) if np.isfinite(v_safe + w_safe) else (0.0, 0.0)
+        self._counters['clamped'] += int(clamped)
+        self._counters['guard_slow'] += int(guard_state == GuardState.SLOW)
+        self._counters['guard_stop'] += int(guard_state == GuardState.STOP)
+        self._counters['commands'] += 1
+        _, self._segment = carrot_point(self._path, state.poses[0], self._leader.lookahead)
+        if reached:
+            self._reached_goal = self._path[-1].copy()
+            self._counters['goals_reached'] += 1
+        self._cmd[:] = v, w
+        self._status_text = 'goal reached' if reached else f'following path (guard {guard_state.name})'
+        self._cmd_pub.publish(twist(v, w))
+        self._publish_status(MissionStatus.REACHED if reached else MissionStatus.EXECUTING)
+
+    def _publish_status(self, state: int) -> None:
+        msg = MissionStatus()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = 'map'
+        msg.state = int(state)
+        msg.reason = self._status_text
+        msg.waypoint_count = 0 if self._path is None else int(self._path.shape[0])
+        msg.current_waypoint = int(self._segment)
+        if self._path is not None and self._state is not None:
+            msg.distance_to_goal = float(np.hypot(*(self._path[-1] - self._state.poses[0, :2])))
+        self._status_pub.publish(msg)
+
+    def _without_teammates(self, points: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        if points.shape[0] == 0 or poses.shape[0] < 2:
+            return points
+        rel = se2.relative(poses[0], poses[1:])[:, :2]
+        d2 = np.sum((points[:, None, :] - rel[None, :, :]) ** 2, axis=2)
+        return points[~np.any(d2 < (self._params.robot_radius + 0.15) ** 2, axis=1)]
+
+    def _moving_mask(self, points: np.ndarray, stamp: float, pose_now: np.ndarray) -> np.ndarray | None:
+        for old_stamp, old_pose, old_points in reversed(self._scans):
+            if stamp - old_stamp >= self._moving_lag and old_pose is not None:
+                return moving_points(points, old_points, se2.relative(old_pose, pose_now),
+                                     stamp - old_stamp, self._params)
+        return None
+
+    def _on_diagnostics_tick(self) -> None:
+        """Publish counters, shape error and the leader's state."""
+        level = DiagnosticStatus.OK if not self._status_text.startswith('stopped') or \
+            self._status_text.endswith(('no path', 'goal reached')) else DiagnosticStatus.WARN
+        values = dict(self._counters)
+        values.update({'shape_error': f'{self._shape_err:.3f}', 'v': f'{self._cmd[0]:.3f}',
+                       'omega': f'{self._cmd[1]:.3f}'})
+        self._diag_pub.publish(diagnostic_array(self, 'formation_control/leader', level, self._status_text,
+                                                values))
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the leader until shutdown."""
+    run('leader', LeaderNode, args)
+
+
+if __name__ == '__main__':
+    main()

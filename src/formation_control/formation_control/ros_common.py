@@ -1,0 +1,168 @@
+"""ROS-side helpers shared by the leader and follower nodes: QoS, parameters, diagnostics, main()."""
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any, Callable
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+from formation_control.core.safety import GuardParams
+from formation_control.core.spring_damper import SpringDamperParams
+
+# Formation state, paths, commands: reliable, a short queue (the newest matters, none may be corrupted).
+STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
+COMMAND_QOS = STATE_QOS
+DIAGNOSTICS_QOS = STATE_QOS
+# Lasers: best effort, keep last 5 (REP 2003 sensor data).
+SCAN_QOS = qos_profile_sensor_data
+DIAGNOSTICS_PERIOD = 1.0  # [s]
+WARN_THROTTLE = 2.0  # [s]
+
+
+class ConfigError(ValueError):
+    """A bad parameter: the node stops at start with one line on stderr."""
+
+
+def declare(node: Node, name: str, default: Any, description: str) -> Any:
+    """Declare a parameter with a description and return its value."""
+    return node.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+
+
+# Controller parameters shared by both nodes: name -> (default, description). Defaults from the core.
+_SD = SpringDamperParams()
+_GUARD = GuardParams()
+SPRING_DAMPER_PARAMS: dict[str, tuple[float, str]] = {
+    'k_link': (_SD.k_link, 'linear link stiffness [N/m]'),
+    'b_link': (_SD.b_link, 'linear link damping [N s/m]'),
+    'k_torsion': (_SD.k_torsion, 'torsional link stiffness [N m/rad]'),
+    'b_torsion': (_SD.b_torsion, 'torsional link damping [N m s/rad]'),
+    'k_slot': (_SD.k_slot, 'attraction to the formation slot [N/m]'),
+    'b_slot': (_SD.b_slot, 'damping relative to the slot velocity [N s/m]'),
+    'f_slot_max': (_SD.f_slot_max, 'cap of the slot + link spring force [N]'),
+    'k_repulsion': (_SD.k_repulsion, 'obstacle repulsion gain [N m]'),
+    'influence_radius': (_SD.influence_radius, 'obstacle clearance beyond which no repulsion [m]'),
+    'f_repulsion_max': (_SD.f_repulsion_max, 'cap of the obstacle repulsion [N]'),
+    'k_moving': (_SD.k_moving, 'moving-obstacle (person) repulsion gain [N m]'),
+    'moving_influence': (_SD.moving_influence, 'clearance of a moving obstacle beyond which no repulsion [m]'),
+    'robot_radius': (_SD.robot_radius, 'robot footprint radius [m]'),
+    'v_max': (_SD.v_max, 'forward speed limit [m/s] (Pioneer 3-AT 0.7, FACTS.md)'),
+    'v_reverse_max': (_SD.v_reverse_max, 'reverse speed limit [m/s]'),
+    'omega_max': (_SD.omega_max, 'yaw-rate limit [rad/s] (Pioneer 3-AT 140 deg/s)'),
+    'a_max': (_SD.a_max, 'linear acceleration limit [m/s^2]'),
+    'alpha_max': (_SD.alpha_max, 'angular acceleration limit [rad/s^2]'),
+    'k_heading': (_SD.k_heading, 'heading gain towards the virtual velocity [1/s]'),
+}
+GUARD_PARAMS: dict[str, tuple[float, str]] = {
+    'd_slow': (_GUARD.d_slow, 'guard: clearance ahead below which the speed is scaled down [m]'),
+    'd_stop': (_GUARD.d_stop, 'guard: clearance ahead below which translation stops [m]'),
+}
+
+
+def declare_controller_params(node: Node) -> tuple[SpringDamperParams, GuardParams]:
+    """Declare the spring-damper and guard parameters and return them validated (ConfigError if not)."""
+    values = {name: float(declare(node, name, default, text))
+              for name, (default, text) in {**SPRING_DAMPER_PARAMS, **GUARD_PARAMS}.items()}
+    for name, value in values.items():
+        if not math.isfinite(value) or value < 0.0:
+            raise ConfigError(f'parameter {name} must be finite and >= 0, got {value}')
+    for name in ('robot_radius', 'v_max', 'omega_max', 'a_max', 'alpha_max', 'influence_radius',
+                 'moving_influence', 'k_heading'):
+        if values[name] <= 0.0:
+            raise ConfigError(f'parameter {name} must be > 0, got {values[name]}')
+    guard = GuardParams(robot_radius=values['robot_radius'], d_slow=values['d_slow'], d_stop=values['d_stop'])
+    try:
+        guard.validate()
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    sd_values = {k: v for k, v in values.items() if k in SPRING_DAMPER_PARAMS}
+    return SpringDamperParams(**sd_values), guard
+
+
+def twist(v: float, omega: float) -> Twist:
+    """Return a Twist with forward speed v [m/s] and yaw rate omega [rad/s]."""
+    msg = Twist()
+    msg.linear.x = float(v)
+    msg.angular.z = float(omega)
+    return msg
+
+
+def diagnostic_array(node: Node, name: str, level: bytes, message: str, values: dict[str, Any]) -> DiagnosticArray:
+    """Return a DiagnosticArray with one status of key/values."""
+    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id=node.get_name())
+    status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    out = DiagnosticArray()
+    out.header.stamp = node.get_clock().now().to_msg()
+    out.status = [status]
+    return out
+
+
+def stamp_seconds(stamp: Any) -> float:
+    """Return a builtin_interfaces/Time as seconds."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def finite_xy(points: np.ndarray) -> np.ndarray:
+    """Return the finite rows of (k,2)."""
+    return points[np.all(np.isfinite(points), axis=1)]
+
+
+def _params_file_problem(path: str) -> str:
+    """Return why a ROS params file is unusable ('' if it looks fine): missing, bad YAML, bad layout."""
+    import yaml
+    try:
+        with open(path, encoding='utf-8') as handle:
+            content = yaml.safe_load(handle)
+    except OSError as exc:
+        return exc.strerror or 'cannot be read'
+    except yaml.YAMLError as exc:
+        return f'invalid YAML ({str(exc).splitlines()[0]})'
+    if not isinstance(content, dict) or not all(
+            isinstance(v, dict) and isinstance(v.get('ros__parameters'), dict) for v in content.values()):
+        return 'expected "<node or /**>: ros__parameters: {...}"'
+    return ''
+
+
+def run(name: str, factory: Callable[[], Node], args: list[str] | None) -> None:
+    """Spin the node from factory until shutdown; a bad parameter exits 2 with one line on stderr."""
+    argv = sys.argv if args is None else args
+    for i, arg in enumerate(argv[:-1]):
+        if arg == '--params-file':
+            problem = _params_file_problem(argv[i + 1])
+            if problem:
+                print(f'{name}: parameter file {argv[i + 1]}: {problem}', file=sys.stderr)
+                sys.exit(2)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # noqa: BLE001 - rcl reports bad arguments / params files this way
+        print(f'{name}: bad arguments or parameter file: {str(exc).splitlines()[0]}', file=sys.stderr)
+        sys.exit(2)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        print(f'{name}: {exc}', file=sys.stderr)
+        code = 2
+    except Exception as exc:  # noqa: BLE001 - parameter type errors from declare_parameter
+        if node is not None:
+            raise
+        print(f'{name}: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    if code:
+        sys.exit(code)

@@ -1,0 +1,69 @@
+"""Closed-loop scenarios (paper 4.3): settling, corridor, door, person. Ground truth from the simulation."""
+import numpy as np
+import pytest
+
+from formation_control.core import scenarios as sc
+
+ROBOT_RADIUS = 0.4  # [m], the sim's collision disc too
+
+
+def test_perturbed_formation_returns_to_its_shape():
+    """Gains of SpringDamperParams: measured settling 6.0 s (5 %), overshoot 0.8 %."""
+    m = sc.run_free_space()
+    assert m['settling_time'] < 8.0
+    assert m['overshoot'] < 0.10
+    assert m['final_error'] < 0.02
+
+
+def test_triangle_deforms_into_a_line_through_a_narrow_corridor():
+    """2.0 m-wide triangle, 1.6 m corridor, 8 m long: no contact, a line inside, recovery after."""
+    m = sc.run_corridor()
+    assert m['min_clearance'] > 0.1           # footprint never within 0.1 m of a wall (no contact)
+    assert m['min_robot_distance'] > 2 * ROBOT_RADIUS
+    assert m['max_lateral_inside'] < 0.2  # a line: every robot within 0.2 m of the corridor axis
+    assert m['recovered'] and m['recovery_distance'] < 6.0  # measured 3.7 m of leader travel
+    assert m['reached'] and m['guard_stops'] == 0  # not by stalling
+
+
+def test_formation_passes_a_door_one_robot_at_a_time():
+    m = sc.run_door(width=1.0)
+    assert m['min_clearance'] > 0.03  # measured 0.065 m: a 0.8 m robot in a 1.0 m door
+    assert m['min_robot_distance'] > 2 * ROBOT_RADIUS
+    assert m['max_robots_in_door'] == 1
+    assert m['recovered'] and m['recovery_distance'] < 6.0  # measured 3.6 m
+    assert m['reached']
+
+
+@pytest.mark.parametrize('t_cross,direction', [(12.0, 1.0), (15.0, -1.0), (18.0, 1.0)])
+def test_person_crossing_deforms_the_formation_which_recovers(t_cross, direction):
+    m = sc.run_person(t_cross, direction=direction)
+    assert m['min_clearance'] > 0.1   # nobody touched the person
+    assert m['min_robot_distance'] > 2 * ROBOT_RADIUS  # nor each other
+    assert m['max_shape_error'] > 0.5  # the formation gave way
+    assert m['final_shape_error'] < 0.1
+    assert m['reached']
+
+
+@pytest.mark.parametrize('n', [2, 3, 4, 5])
+def test_every_shape_settles_after_a_random_perturbation(n):
+    from formation_control.core.simulation import settling_time, simulate_formation
+    from formation_control.core.spring_damper import Formation
+    f = Formation.regular(n, 2.0)
+    poses = np.zeros((n, 3))
+    poses[:, :2] = f.offsets
+    d = np.random.default_rng(n).uniform(-0.5, 0.5, (n - 1, 2))
+    poses[1:, :2] += d
+    r = simulate_formation(f, poses, None, 20.0)
+    e0 = float(np.sqrt(np.mean(np.sum(d ** 2, axis=1))))
+    assert settling_time(r.t, r.shape_error, e0) < 8.0  # measured 5.1-6.9 s
+    assert r.robot_distance.min() > 2 * ROBOT_RADIUS
+
+
+def test_formation_turns_a_corner_and_keeps_its_shape():
+    from formation_control.core.simulation import simulate_formation
+    f, poses = sc.triangle_start()
+    r = simulate_formation(f, poses, np.array([[0.0, 0.0], [8.0, 0.0], [8.0, 10.0]]), 60.0)
+    assert r.reached
+    assert r.shape_error.max() < 1.5  # measured 0.89 m at the corner (outer follower lags)
+    assert r.shape_error[-1] < 0.05
+    assert np.allclose(r.poses[-1, :, 2], np.pi / 2, atol=0.1)  # everyone faces the new direction
