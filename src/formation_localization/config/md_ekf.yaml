@@ -1,0 +1,17 @@
+# Leader localization node (ros2 run formation_localization md_ekf --ros-args --params-file <this>)
+md_ekf:
+  ros__parameters:
+    robots: [robot0, robot1, robot2]     # leader first
+    filter: md_ekf                       # ekf | md_ekf | schmidt
+    md_variant: paper                    # paper | previous_noise | regularised (see README)
+    ic_probability: 0.99                 # individual compatibility gate [1]
+    jc_probability: 0.99                 # joint compatibility gate [1]
+    # initial absolute poses in map, [x, y, yaw] per robot [m, m, rad] (office_door start, 1.5 m wedge)
+    initial_poses: [2.5, 0.0, 0.0, 1.2, 0.75, 0.0, 1.2, -0.75, 0.0]
+    initial_sigma: [0.1, 0.1, 0.05]      # [m, m, rad]
+    odom_sigma_fixed: [0.005, 0.005, 0.003]  # per cycle [m, m, rad]
+    odom_sigma_rate: [0.05, 0.03, 0.05]      # per metre / radian travelled [1]
+    gather_window: 0.15                  # [s]
+    gather_deadline: 0.3                 # [s]
+    max_future: 0.5                      # [s]
+    diagnostics_period: 1.0              # [s]

@@ -1,0 +1,413 @@
+"""Formation filters sharing prediction and linearisation: ``ekf``, ``md_ekf``, ``schmidt``.
+
+State x_R (paper eq. 1): leader pose in B, followers relative to the leader.
+Prediction (paper eq. 2) uses formation_control's leader-centric kinematics
+(``formation_control.core.formation_model``) driven by the robots' odometry
+increments: the spring-damper controllers (formation_control.core.spring_damper)
+produce the motions that odometry measures, so the filter propagates the
+formation with the measured increments and their covariance (Q = G Q_u Gᵀ).
+
+Updates (only the update differs between filters):
+- ``ekf``: paper eq. 5 with the map noise treated as white: R = G_F P_F G_Fᵀ +
+  H_E P_E H_Eᵀ, P_F the joint covariance of the features paired now. Over-
+  confident when consecutive steps see the same (or correlated) features.
+- ``md_ekf``: measurement differencing, paper eqs. 6-14, in the generic
+  Bryson-Johansen form (x_k = F x_{k-1} + v, Q; z_k = H x_k + n_k, n_k = Ψ n_{k-1}
+  + ζ): Γ = Λ H_{R,k-1} F⁻¹, H* = H_R - Γ, w = Γ v + G_F n_k, P_w = Γ Q Γᵀ +
+  G_F P_n G_Fᵀ, C = Q Γᵀ, S = H* P H*ᵀ + P_w + H_E P_E H_Eᵀ + H* C + Cᵀ H*ᵀ,
+  K = (P H*ᵀ + C) S⁻¹. The innovation of the differenced measurement is
+  r = ν_k - Λ ν_{k-1}, ν_{k-1} the residual of the previous step's pairings
+  re-evaluated at the previous posterior (the linearisation point of z_{k-1}).
+  The current observations y_E (augmented state, paper eq. 3, P = blkdiag(P_R,
+  P_E)) enter through H_E P_E H_Eᵀ: with a block-diagonal P this is identical to
+  carrying y_E in the state (tested). As in the paper, the previous step's
+  observation noise is not part of w (the whitened sequence keeps only Γ v and
+  G_F n_k).
+  Steps the paper leaves open:
+  * first step, or no pairings at the previous update: plain update (as ekf).
+  * the paired set changes: eq. 7 is evaluated with the full sets, F_C =
+    P_{F_k F_{k-1}} P_{F_{k-1}}⁻¹, so a feature paired at both steps is
+    differenced (its F_C row is ≈ a unit block, P_n ≈ 0), a feature paired at k
+    only enters through its part not predictable from the k-1 features (its
+    row of P_n, eq. 8: new information), and a feature paired at k-1 only acts
+    as a regressor in F_C (its k-1 residual is part of Λ z_{k-1}).
+  * several observations of one feature (several robots): G_{F,k-1} then has
+    more rows than columns and the paper's right inverse Gᵀ(GGᵀ)⁻¹ in eq. 13
+    does not exist; we use the Moore-Penrose pseudo-inverse, identical to the
+    paper's expression whenever G_{F,k-1} has full row rank.
+  * a robot whose observations are missing at k: its rows are simply absent
+    from z_k; its k-1 rows still enter Λ z_{k-1}; nothing else changes.
+  * several predictions between two updates: F and Q are accumulated
+    (F ← F_j F, Q ← F_j Q F_jᵀ + Q_j) so eqs. 11-14 see the whole interval.
+- ``schmidt``: Schmidt-Kalman consider filter: the whole map is a consider
+  state; P_RM (3m x 2n) is propagated (F P_RM) and updated, the map estimate
+  and P_M are never updated (K_M = 0).
+
+Every covariance update is the Joseph form of the (possibly correlated) error
+equation e⁺ = (I - K H) e - K w, evaluated as A J Aᵀ so P stays symmetric
+PSD; then P is checked (finite, Cholesky). A failure returns an UpdateResult
+with ok False and the reason, and the state is left unchanged.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from formation_control.core import formation_model as fm
+from formation_control.core.se2 import wrap_angle
+from formation_localization.core.features import StochasticMap
+from formation_localization.core.measurement import linearized_measurement
+
+FILTERS = ('ekf', 'md_ekf', 'schmidt')
+MD_VARIANTS = ('paper', 'previous_noise', 'regularised')
+
+
+# ----------------------------------------------------------------- paper equations
+
+def augmented_state(x_r: np.ndarray, p_r: np.ndarray, y_e: np.ndarray, p_e: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Return x = [x_R; y_E] and P = blkdiag(P_R, P_E) (paper eq. 3). Shapes (3m+d,), (3m+d, 3m+d)."""
+    d = y_e.size
+    n = x_r.size
+    p = np.zeros((n + d, n + d))
+    p[:n, :n] = p_r
+    p[n:, n:] = p_e
+    return np.concatenate([x_r, y_e.reshape(-1)]), p
+
+
+def colored_noise_transition(p_m_kk1: np.ndarray, p_m_k1: np.ndarray) -> np.ndarray:
+    """Return F_C = P_{F_k F_{k-1}} P_{F_{k-1}}⁻¹ (paper eq. 7). Inputs (a, b), (b, b); output (a, b)."""
+    return np.linalg.solve(p_m_k1, p_m_kk1.T).T
+
+
+def colored_noise_covariance(p_m_k: np.ndarray, p_m_kk1: np.ndarray, p_m_k1: np.ndarray) -> np.ndarray:
+    """Return P_n = P_{F_k} - P_{F_k F_{k-1}} P_{F_{k-1}}⁻¹ P_{F_{k-1} F_k} (paper eq. 8), (a, a)."""
+    p_n = p_m_k - p_m_kk1 @ np.linalg.solve(p_m_k1, p_m_kk1.T)
+    return 0.5 * (p_n + p_n.T)
+
+
+def differencing_matrix(g_k: np.ndarray, f_c: np.ndarray, g_k1: np.ndarray) -> np.ndarray:
+    """Return Λ_k = G_{F_k} F_C G_{F_{k-1}}⁺ (paper eq. 13, pseudo-inverse), (d_k, d_{k-1}).
+
+    G_{F_{k-1}} has full column rank (every paired feature has an invertible 2x2 block), so
+    G⁺ = (GᵀG)⁻¹Gᵀ, computed by a solve; the SVD pseudo-inverse is the fallback.
+    """
+    x = g_k @ f_c
+    try:
+        y = np.linalg.solve(g_k1.T @ g_k1, x.T)
+    except np.linalg.LinAlgError:
+        return x @ np.linalg.pinv(g_k1)
+    return (g_k1 @ y).T
+
+
+def differenced_measurement(z_k: np.ndarray, z_k1: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """Return r_k = z_k - Λ_k z_{k-1} (paper eq. 9), (d_k,)."""
+    return z_k - lam @ z_k1
+
+
+def differenced_jacobian(h_r_k: np.ndarray, h_r_k1: np.ndarray, f_k1: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """Return the x_R block of H*_k = H_{R_k} - Λ_k H_{R_{k-1}} F_{k-1}⁻¹ (paper eq. 11), (d_k, 3m)."""
+    return h_r_k - lam @ np.linalg.solve(f_k1.T, h_r_k1.T).T
+
+
+def differenced_noise_covariance(lam: np.ndarray, h_r_k1: np.ndarray, f_k1: np.ndarray, q_k1: np.ndarray,
+                                 g_k: np.ndarray, p_n: np.ndarray) -> np.ndarray:
+    """Return P_w for w = Λ H_{R,k-1} F⁻¹ v + G_F n_k (paper eq. 12), (d_k, d_k)."""
+    gam = lam @ np.linalg.solve(f_k1.T, h_r_k1.T).T
+    p_w = gam @ q_k1 @ gam.T + g_k @ p_n @ g_k.T
+    return 0.5 * (p_w + p_w.T)
+
+
+def correlation_term(q_k1: np.ndarray, lam: np.ndarray, h_r_k1: np.ndarray, f_k1: np.ndarray) -> np.ndarray:
+    """Return C_k = E[v_{k-1} w_kᵀ] = Q (Λ H_{R,k-1} F⁻¹)ᵀ (paper, after eq. 14), (3m, d_k)."""
+    gam = lam @ np.linalg.solve(f_k1.T, h_r_k1.T).T
+    return q_k1 @ gam.T
+
+
+def md_gain(p: np.ndarray, h_star: np.ndarray, p_w: np.ndarray, c: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Return (K, S): K = (P H*ᵀ + C) S⁻¹, S = H* P H*ᵀ + P_w + H* C + Cᵀ H*ᵀ (paper eq. 14)."""
+    s = h_star @ p @ h_star.T + p_w + h_star @ c + c.T @ h_star.T
+    s = 0.5 * (s + s.T)
+    k = np.linalg.solve(s, (p @ h_star.T + c).T).T
+    return k, s
+
+
+def joseph_update(p: np.ndarray, h: np.ndarray, r: np.ndarray, k: np.ndarray,
+                  c: np.ndarray | None = None) -> np.ndarray:
+    """Return Cov((I - K H) e - K w) for Cov(e) = P, Cov(w) = R, Cov(e, w) = C (Joseph form, any K)."""
+    n, d = p.shape[0], r.shape[0]
+    a = np.hstack([np.eye(n) - k @ h, -k])
+    joint = np.zeros((n + d, n + d))
+    joint[:n, :n], joint[n:, n:] = p, r
+    if c is not None:
+        joint[:n, n:], joint[n:, :n] = c, c.T
+    out = a @ joint @ a.T
+    return 0.5 * (out + out.T)
+
+
+def plain_update(p: np.ndarray, nu: np.ndarray, h_r: np.ndarray, g_f: np.ndarray, p_f: np.ndarray,
+                 r_e: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Return (dx, P⁺, NIS) of the EKF update with white map noise R = G_F P_F G_Fᵀ + H_E P_E H_Eᵀ (paper eq. 5)."""
+    r = g_f @ p_f @ g_f.T + r_e
+    s = h_r @ p @ h_r.T + r
+    s = 0.5 * (s + s.T)
+    k = np.linalg.solve(s, (p @ h_r.T).T).T
+    nis = float(nu @ np.linalg.solve(s, nu))
+    return k @ nu, joseph_update(p, h_r, r, k), nis
+
+
+def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndarray, h_r_k1: np.ndarray,
+              g_k: np.ndarray, g_k1: np.ndarray, r_e: np.ndarray, f_k1: np.ndarray, q_k1: np.ndarray,
+              p_m_k: np.ndarray, p_m_kk1: np.ndarray, p_m_k1: np.ndarray, r_e_k1: np.ndarray | None = None,
+              variant: str = 'paper') -> tuple[np.ndarray, np.ndarray, float]:
+    """Return (dx, P⁺, NIS) of the MD-EKF update (paper eqs. 6-14) for linearised data of steps k-1 and k.
+
+    variant 'paper' (default): eqs. 6-14 as published (the k-1 observation noise is not in w_k);
+    'previous_noise': adds Λ H_E P_E,k-1 H_Eᵀ Λᵀ to P_w; 'regularised': Λ regresses the whole
+    k noise (map + observations) on the whole k-1 noise. All three coincide when P_E,k-1 = 0.
+
+    nu_k (d_k,), nu_k1 (d_{k-1},): residuals; h_r_* (d, 3m); g_* (d, 2F); r_e (d_k, d_k) current
+    observation noise H_E P_E H_Eᵀ; f_k1, q_k1 (3m, 3m) motion Jacobian / noise from k-1 to k;
+    p_m_* the map covariance blocks of the features paired at k and k-1.
+    """
+    f_c = colored_noise_transition(p_m_kk1, p_m_k1)  # eq. 7
+    p_n = colored_noise_covariance(p_m_k, p_m_kk1, p_m_k1)  # eq. 8
+    if variant == 'regularised' and r_e_k1 is not None:
+        cross = g_k @ p_m_kk1 @ g_k1.T
+        cov_u1 = g_k1 @ p_m_k1 @ g_k1.T + r_e_k1
+        lam = np.linalg.solve(cov_u1, cross.T).T
+    else:
+        lam = differencing_matrix(g_k, f_c, g_k1)  # eq. 13
+    r = differenced_measurement(nu_k, nu_k1, lam)  # eq. 9
+    h_star = differenced_jacobian(h_r_k, h_r_k1, f_k1, lam)  # eq. 11
+    if variant == 'regularised' and r_e_k1 is not None:
+        gam = lam @ np.linalg.solve(f_k1.T, h_r_k1.T).T
+        zeta = g_k @ p_m_k @ g_k.T + r_e - lam @ cross.T
+        noise = gam @ q_k1 @ gam.T + 0.5 * (zeta + zeta.T)
+    else:
+        p_w = differenced_noise_covariance(lam, h_r_k1, f_k1, q_k1, g_k, p_n)  # eq. 12
+        noise = p_w + r_e  # white part of r: w_k and the current observations (augmented state, eq. 3)
+        if variant == 'previous_noise' and r_e_k1 is not None:
+            noise = noise + lam @ r_e_k1 @ lam.T
+    c = correlation_term(q_k1, lam, h_r_k1, f_k1)
+    k, s = md_gain(p, h_star, noise, c)  # eq. 14
+    nis = float(r @ np.linalg.solve(s, r))
+    return k @ r, joseph_update(p, h_star, noise, k, c), nis
+
+
+def check_covariance(p: np.ndarray) -> str:
+    """Return '' if P is finite, symmetric and positive definite, else the reason."""
+    if not np.all(np.isfinite(p)):
+        return 'covariance not finite'
+    if not np.allclose(p, p.T, rtol=1e-9, atol=1e-12):
+        return 'covariance not symmetric'
+    try:
+        np.linalg.cholesky(p)
+    except np.linalg.LinAlgError:
+        return 'covariance not positive definite'
+    return ''
+
+
+# ----------------------------------------------------------------- filter object
+
+@dataclass
+class Pairings:
+    """K paired observations: robot (K,), obs types (K,), params (K,2), covs (K,2,2), map feature (K,)."""
+
+    robot: np.ndarray
+    types: np.ndarray
+    params: np.ndarray
+    covariances: np.ndarray
+    feature: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.robot.size)
+
+    @staticmethod
+    def from_association(obs, pairing: np.ndarray) -> 'Pairings':
+        """Return the pairings of an Observations object and a pairing array (-1 = unpaired)."""
+        sel = np.nonzero(pairing >= 0)[0]
+        fs = obs.features
+        return Pairings(obs.robot[sel].astype(int), fs.types[sel], fs.params[sel],
+                        fs.covariances[sel], pairing[sel].astype(int))
+
+
+@dataclass
+class UpdateResult:
+    """Outcome of one update: ok, reason, NIS and dof, matched pairings, mode, time [ms]."""
+
+    ok: bool
+    reason: str = ''
+    nis: float = 0.0
+    dof: int = 0
+    matched: int = 0
+    mode: str = 'none'
+    update_ms: float = 0.0
+
+
+@dataclass
+class _Previous:
+    """Memory of the last update for the MD-EKF."""
+
+    x_post: np.ndarray
+    pairings: Pairings
+
+
+@dataclass
+class _Linearisation:
+    nu: np.ndarray  # (d,)
+    h_r: np.ndarray  # (d, 3m)
+    g_f: np.ndarray  # (d, 2F) wrt the unique features `feats`
+    r_e: np.ndarray  # (d, d) = H_E P_E H_Eᵀ
+    feats: np.ndarray  # (F,) unique map feature indices
+    cols: np.ndarray  # (2F,) map columns of the unique features
+    dof: int = field(default=0)
+
+
+def _linearise(x_r: np.ndarray, pairings: Pairings, stochastic_map: StochasticMap) -> _Linearisation:
+    """Return the stacked eq.-5 linearisation of the pairings at x_r."""
+    k = len(pairings)
+    mp = stochastic_map.features
+    nu, h_r, g_blk, h_e = linearized_measurement(x_r, pairings.robot, pairings.types,
+                                                 mp.params[pairings.feature], pairings.params)
+    feats, inv = np.unique(pairings.feature, return_inverse=True)
+    g_f = np.zeros((2 * k, 2 * feats.size))
+    for j in range(2):
+        for i in range(2):
+            g_f[2 * np.arange(k) + j, 2 * inv + i] = g_blk[:, j, i]
+    r_e = np.zeros((2 * k, 2 * k))
+    blocks = np.einsum('kij,kjl,kml->kim', h_e, pairings.covariances, h_e)
+    for j in range(2):
+        for i in range(2):
+            r_e[2 * np.arange(k) + j, 2 * np.arange(k) + i] = blocks[:, j, i]
+    cols = np.stack([2 * feats, 2 * feats + 1], axis=1).reshape(-1)
+    return _Linearisation(nu.reshape(-1), h_r.reshape(2 * k, -1), g_f, r_e, feats, cols, 2 * k)
+
+
+class FormationFilter:
+    """Leader-centric formation filter; ``name`` selects the update (ekf, md_ekf, schmidt)."""
+
+    def __init__(self, name: str, x_r: np.ndarray, p_r: np.ndarray, stochastic_map: StochasticMap,
+                 md_variant: str = 'paper') -> None:
+        if name not in FILTERS:
+            raise ValueError(f'unknown filter {name!r}; expected one of {", ".join(FILTERS)}')
+        if md_variant not in MD_VARIANTS:
+            raise ValueError(f'unknown md_variant {md_variant!r}; expected one of {", ".join(MD_VARIANTS)}')
+        self.md_variant = md_variant
+        self.name = name
+        self.x = np.asarray(x_r, dtype=float).copy()
+        self.p = np.asarray(p_r, dtype=float).copy()
+        reason = check_covariance(self.p)
+        if reason or not np.all(np.isfinite(self.x)):
+            raise ValueError(f'initial state: {reason or "not finite"}')
+        self.set_map(stochastic_map)
+
+    @property
+    def robots(self) -> int:
+        """Return the number of robots m."""
+        return self.x.size // 3
+
+    def set_map(self, stochastic_map: StochasticMap) -> None:
+        """Replace the a-priori map; resets the MD memory and the Schmidt cross-covariance."""
+        self.map = stochastic_map
+        self.p_rm = np.zeros((self.x.size, stochastic_map.joint_covariance.shape[0]))
+        self._previous: _Previous | None = None
+        self._f_acc = np.eye(self.x.size)
+        self._q_acc = np.zeros((self.x.size, self.x.size))
+
+    def predict(self, increments: np.ndarray, increment_covariances: np.ndarray) -> UpdateResult:
+        """Propagate with odometry increments (m,3) and their covariances (m,3,3) (paper eq. 2)."""
+        u = np.asarray(increments, dtype=float).reshape(self.robots, 3)
+        f, _ = fm.formation_motion_jacobians(self.x, u)
+        q = fm.formation_process_noise(self.x, u, increment_covariances)
+        x_new = fm.propagate_formation(self.x, u)
+        p_new = f @ self.p @ f.T + q
+        p_new = 0.5 * (p_new + p_new.T)
+        reason = check_covariance(p_new) or ('' if np.all(np.isfinite(x_new)) else 'state not finite')
+        if reason:
+            return UpdateResult(False, f'predict: {reason}')
+        self.x, self.p = x_new, p_new
+        self.p_rm = f @ self.p_rm
+        self._f_acc = f @ self._f_acc
+        self._q_acc = f @ self._q_acc @ f.T + q
+        return UpdateResult(True, mode='predict')
+
+    def update(self, pairings: Pairings) -> UpdateResult:
+        """Update with the pairings of one scan time; the state is unchanged on failure."""
+        t0 = time.perf_counter()
+        if len(pairings) == 0:
+            return UpdateResult(True, mode='none')
+        lin = _linearise(self.x, pairings, self.map)
+        try:
+            if self.name == 'schmidt':
+                out = self._update_schmidt(lin)
+            elif self.name == 'md_ekf' and self._previous is not None and len(self._previous.pairings):
+                out = self._update_md(lin)
+            else:
+                out = self._update_plain(lin)
+        except np.linalg.LinAlgError as exc:
+            out = None, f'linear algebra: {exc}'
+        x_new, extra = out if isinstance(out, tuple) and len(out) == 2 else (None, 'internal')
+        ms = 1e3 * (time.perf_counter() - t0)
+        if x_new is None:
+            return UpdateResult(False, str(extra), matched=len(pairings), update_ms=ms)
+        p_new, nis, mode, p_rm_new = extra
+        reason = check_covariance(p_new) or ('' if np.all(np.isfinite(x_new)) else 'state not finite')
+        if reason:
+            return UpdateResult(False, f'update: {reason}', matched=len(pairings), mode=mode, update_ms=ms)
+        self.x, self.p = x_new, p_new
+        if p_rm_new is not None:
+            self.p_rm = p_rm_new
+        self._previous = _Previous(self.x.copy(), pairings)
+        self._f_acc = np.eye(self.x.size)
+        self._q_acc = np.zeros_like(self.p)
+        return UpdateResult(True, '', nis, lin.dof, len(pairings), mode, 1e3 * (time.perf_counter() - t0))
+
+    # -- updates return (x_new, (P_new, nis, mode, P_RM_new)) or (None, reason)
+
+    def _apply(self, dx: np.ndarray) -> np.ndarray:
+        x = self.x + dx
+        x[2::3] = wrap_angle(x[2::3])
+        return x
+
+    def _update_plain(self, lin: _Linearisation):
+        p_f = self.map.joint_covariance[np.ix_(lin.cols, lin.cols)]
+        dx, p_new, nis = plain_update(self.p, lin.nu, lin.h_r, lin.g_f, p_f, lin.r_e)
+        return self._apply(dx), (p_new, nis, 'plain', None)
+
+    def _update_md(self, lin: _Linearisation):
+        prev = self._previous
+        lin1 = _linearise(prev.x_post, prev.pairings, self.map)
+        pm = self.map.joint_covariance
+        dx, p_new, nis = md_update(self.p, lin.nu, lin1.nu, lin.h_r, lin1.h_r, lin.g_f, lin1.g_f, lin.r_e,
+                                   self._f_acc, self._q_acc, pm[np.ix_(lin.cols, lin.cols)],
+                                   pm[np.ix_(lin.cols, lin1.cols)], pm[np.ix_(lin1.cols, lin1.cols)],
+                                   lin1.r_e, self.md_variant)
+        return self._apply(dx), (p_new, nis, 'differenced', None)
+
+    def _update_schmidt(self, lin: _Linearisation):
+        pm = self.map.joint_covariance
+        p_rf = self.p_rm[:, lin.cols]
+        p_ff = pm[np.ix_(lin.cols, lin.cols)]
+        hp = lin.h_r @ self.p + lin.g_f @ p_rf.T  # Cov(nu, e_R)
+        s = hp @ lin.h_r.T + (lin.h_r @ p_rf + lin.g_f @ p_ff) @ lin.g_f.T + lin.r_e
+        s = 0.5 * (s + s.T)
+        k = np.linalg.solve(s, hp).T
+        nis = float(lin.nu @ np.linalg.solve(s, lin.nu))
+        a = np.eye(self.x.size) - k @ lin.h_r
+        b = -k @ lin.g_f
+        p_new = (a @ self.p @ a.T + a @ p_rf @ b.T + b @ p_rf.T @ a.T + b @ p_ff @ b.T
+                 + k @ lin.r_e @ k.T)
+        p_new = 0.5 * (p_new + p_new.T)
+        p_rm_new = a @ self.p_rm + b @ pm[lin.cols, :]
+        return self._apply(k @ lin.nu), (p_new, nis, 'consider', p_rm_new)
+
+
+def nees(x_true: np.ndarray, x_est: np.ndarray, p: np.ndarray) -> float:
+    """Return the NEES eᵀ P⁻¹ e of a formation estimate, heading errors wrapped."""
+    e = np.asarray(x_true, dtype=float) - np.asarray(x_est, dtype=float)
+    e[2::3] = wrap_angle(e[2::3])
+    return float(e @ np.linalg.solve(p, e))

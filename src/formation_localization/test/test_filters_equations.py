@@ -1,0 +1,166 @@
+"""Filter equations (paper eqs. 3, 7-14) against direct numpy evaluation; MD update against exact conditioning."""
+import numpy as np
+import pytest
+
+from formation_localization.core import filters as flt
+
+
+def spd(rng, n, scale=1.0):
+    a = rng.normal(size=(n, n))
+    return scale * (a @ a.T / n + 0.5 * np.eye(n))
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(42)
+
+
+def test_eq3_augmented_state(rng):
+    x_r, p_r = rng.normal(size=6), spd(rng, 6)
+    y_e, p_e = rng.normal(size=4), spd(rng, 4)
+    x, p = flt.augmented_state(x_r, p_r, y_e, p_e)
+    np.testing.assert_array_equal(x, np.r_[x_r, y_e])
+    expected = np.zeros((10, 10))
+    expected[:6, :6], expected[6:, 6:] = p_r, p_e
+    np.testing.assert_array_equal(p, expected)
+
+
+def test_eq7_eq8_colored_noise(rng):
+    joint = spd(rng, 10)
+    p_k, p_kk1, p_k1 = joint[:4, :4], joint[:4, 4:], joint[4:, 4:]
+    np.testing.assert_allclose(flt.colored_noise_transition(p_kk1, p_k1), p_kk1 @ np.linalg.inv(p_k1), atol=1e-12)
+    np.testing.assert_allclose(flt.colored_noise_covariance(p_k, p_kk1, p_k1),
+                               p_k - p_kk1 @ np.linalg.inv(p_k1) @ p_kk1.T, atol=1e-12)
+
+
+def test_eq9_eq11_eq12_eq13_and_correlation(rng):
+    d_k, d_k1, f_k, f_k1, n = 6, 4, 6, 4, 9
+    g_k, g_k1 = rng.normal(size=(d_k, f_k)), rng.normal(size=(d_k1, f_k1))
+    f_c = rng.normal(size=(f_k, f_k1))
+    lam = flt.differencing_matrix(g_k, f_c, g_k1)
+    np.testing.assert_allclose(lam, g_k @ f_c @ g_k1.T @ np.linalg.inv(g_k1 @ g_k1.T), atol=1e-10)  # square G: paper form
+    z_k, z_k1 = rng.normal(size=d_k), rng.normal(size=d_k1)
+    np.testing.assert_allclose(flt.differenced_measurement(z_k, z_k1, lam), z_k - lam @ z_k1, atol=1e-12)
+    h_k, h_k1, f = rng.normal(size=(d_k, n)), rng.normal(size=(d_k1, n)), rng.normal(size=(n, n)) + 3 * np.eye(n)
+    f_inv = np.linalg.inv(f)
+    np.testing.assert_allclose(flt.differenced_jacobian(h_k, h_k1, f, lam), h_k - lam @ h_k1 @ f_inv, atol=1e-10)
+    q, p_n = spd(rng, n), spd(rng, f_k)
+    gam = lam @ h_k1 @ f_inv
+    np.testing.assert_allclose(flt.differenced_noise_covariance(lam, h_k1, f, q, g_k, p_n),
+                               gam @ q @ gam.T + g_k @ p_n @ g_k.T, atol=1e-9)
+    np.testing.assert_allclose(flt.correlation_term(q, lam, h_k1, f), q @ gam.T, atol=1e-10)
+
+
+def test_eq13_pseudo_inverse_when_a_feature_is_seen_twice(rng):
+    # two observations of one feature: G_{k-1} is 4x2, the paper's right inverse does not exist
+    g_k1 = np.vstack([rng.normal(size=(2, 2)), rng.normal(size=(2, 2))])
+    g_k = rng.normal(size=(2, 2))
+    f_c = np.eye(2)
+    lam = flt.differencing_matrix(g_k, f_c, g_k1)
+    np.testing.assert_allclose(lam @ g_k1, g_k @ f_c, atol=1e-10)  # the coloured part cancels exactly
+
+
+def test_eq14_gain(rng):
+    n, d = 9, 6
+    p, h, p_w = spd(rng, n), rng.normal(size=(d, n)), spd(rng, d)
+    c = 0.1 * rng.normal(size=(n, d))
+    k, s = flt.md_gain(p, h, p_w, c)
+    s_direct = h @ p @ h.T + p_w + h @ c + c.T @ h.T
+    np.testing.assert_allclose(s, s_direct, atol=1e-10)
+    np.testing.assert_allclose(k, (p @ h.T + c) @ np.linalg.inv(s_direct), atol=1e-10)
+
+
+def test_joseph_form_matches_direct_covariance(rng):
+    n, d = 5, 3
+    p, h, r = spd(rng, n), rng.normal(size=(d, n)), spd(rng, d)
+    c = 0.1 * rng.normal(size=(n, d))
+    k = rng.normal(size=(n, d))  # any gain
+    a = np.eye(n) - k @ h
+    direct = a @ p @ a.T + k @ r @ k.T - a @ c @ k.T - k @ c.T @ a.T
+    np.testing.assert_allclose(flt.joseph_update(p, h, r, k, c), direct, atol=1e-10)
+
+
+def test_folded_observation_noise_equals_augmented_state(rng):
+    """MD gain with H_E P_E H_Eᵀ folded into the noise equals the gain of the eq.-3 augmented state."""
+    n, d = 6, 4
+    p_r, p_e = spd(rng, n), spd(rng, d)
+    h_star, p_w = rng.normal(size=(d, n)), spd(rng, d)
+    c = 0.1 * rng.normal(size=(n, d))
+    h_e = -np.eye(d)
+    _, p_aug = flt.augmented_state(np.zeros(n), p_r, np.zeros(d), p_e)
+    k_aug, s_aug = flt.md_gain(p_aug, np.hstack([h_star, h_e]), p_w, np.vstack([c, np.zeros((d, d))]))
+    k_fold, s_fold = flt.md_gain(p_r, h_star, p_w + h_e @ p_e @ h_e.T, c)
+    np.testing.assert_allclose(s_aug, s_fold, atol=1e-10)
+    np.testing.assert_allclose(k_aug[:n], k_fold, atol=1e-10)
+
+
+def _condition(mean, cov, obs_rows, values):
+    """Exact Gaussian conditioning of mean/cov on the linear functions obs_rows @ x = values."""
+    s = obs_rows @ cov @ obs_rows.T
+    k = cov @ obs_rows.T @ np.linalg.inv(s)
+    return mean + k @ (values - obs_rows @ mean), cov - k @ s @ k.T
+
+
+def test_md_update_equals_exact_conditioning_on_a_linear_case():
+    """With all measurement noise at k-1 coloured (no white part), differencing is exact (Bryson-Johansen)."""
+    rng = np.random.default_rng(7)
+    n, nf = 3, 4  # state dim, map features (2 params each)
+    f = np.eye(n) + 0.1 * rng.normal(size=(n, n))
+    q = spd(rng, n, 0.01)
+    p0 = spd(rng, n, 0.5)
+    mu0 = rng.normal(size=n)
+    y_hat = rng.normal(size=2 * nf)
+    l = np.tril(rng.normal(size=(2 * nf, 2 * nf)))
+    p_m = 0.05 * (l @ l.T) + 0.2 * np.ones((2 * nf, 2 * nf)) + 0.01 * np.eye(2 * nf)  # strongly correlated
+    set0, set1 = np.array([0, 1, 2, 3]), np.array([2, 3, 4, 5, 6, 7])  # feature 1 at both, 0 only at k-1, 2-3 new
+    h0, h1 = rng.normal(size=(4, n)), rng.normal(size=(6, n))
+    g0, g1 = np.eye(4) + 0.2 * rng.normal(size=(4, 4)), np.eye(6) + 0.2 * rng.normal(size=(6, 6))
+    r_e = spd(rng, 6, 0.02)
+    # joint vector u = [x0 (n), v (n), y (2nf), e1 (6)]
+    dim = 2 * n + 2 * nf + 6
+    mean = np.r_[mu0, np.zeros(n), y_hat, np.zeros(6)]
+    cov = np.zeros((dim, dim))
+    cov[:n, :n], cov[n:2 * n, n:2 * n] = p0, q
+    cov[2 * n:2 * n + 2 * nf, 2 * n:2 * n + 2 * nf] = p_m
+    cov[-6:, -6:] = r_e
+    sel_y0 = np.zeros((4, 2 * nf))
+    sel_y0[np.arange(4), set0] = 1
+    sel_y1 = np.zeros((6, 2 * nf))
+    sel_y1[np.arange(6), set1] = 1
+    row_x0 = np.hstack([np.eye(n), np.zeros((n, dim - n))])
+    row_x1 = np.hstack([f, np.eye(n), np.zeros((n, dim - 2 * n))])
+    row_z0 = np.hstack([h0, np.zeros((4, n)), g0 @ sel_y0, np.zeros((4, 6))])
+    row_z1 = np.hstack([h1 @ f, h1, g1 @ sel_y1, np.eye(6)])
+    truth = mean + np.linalg.cholesky(cov + 1e-12 * np.eye(dim)) @ rng.normal(size=dim)
+    z0, z1 = row_z0 @ truth, row_z1 @ truth
+    # exact: condition x1 on (z0, z1)
+    m_post, c_post = _condition(mean, cov, np.vstack([row_z0, row_z1]), np.r_[z0, z1])
+    x1_exact, p1_exact = row_x1 @ m_post, row_x1 @ c_post @ row_x1.T
+    # filter: plain update at k-1 (white R = G P_F Gᵀ), predict, MD update at k
+    nu0 = z0 - h0 @ mu0 - g0 @ y_hat[set0]
+    dx, p0_post, _ = flt.plain_update(p0, nu0, h0, g0, p_m[np.ix_(set0, set0)], np.zeros((4, 4)))
+    x0_post = mu0 + dx
+    x1_pred, p1_pred = f @ x0_post, f @ p0_post @ f.T + q
+    nu1 = z1 - h1 @ x1_pred - g1 @ y_hat[set1]
+    nu0_post = z0 - h0 @ x0_post - g0 @ y_hat[set0]
+    dx1, p1, nis = flt.md_update(p1_pred, nu1, nu0_post, h1, h0, g1, g0, r_e, f, q,
+                                 p_m[np.ix_(set1, set1)], p_m[np.ix_(set1, set0)], p_m[np.ix_(set0, set0)])
+    np.testing.assert_allclose(x1_pred + dx1, x1_exact, atol=1e-9)
+    np.testing.assert_allclose(p1, p1_exact, atol=1e-9)
+    assert np.isfinite(nis) and nis > 0
+
+
+def test_ekf_update_differs_from_exact_when_map_noise_is_correlated():
+    """Sanity contrast: the white-noise EKF is not the exact answer on the same kind of case."""
+    rng = np.random.default_rng(1)
+    n = 2
+    p = spd(rng, n)
+    h = np.eye(2)
+    g = np.eye(2)
+    p_f = np.eye(2) * 0.5
+    dx, p1, _ = flt.plain_update(p, np.ones(2), h, g, p_f, np.zeros((2, 2)))
+    # second update with the same feature counted again as white noise shrinks P further (over-confidence)
+    _, p2, _ = flt.plain_update(p1, np.ones(2), h, g, p_f, np.zeros((2, 2)))
+    exact = np.linalg.inv(np.linalg.inv(p) + np.linalg.inv(p_f))  # the same map error seen twice adds nothing
+    np.testing.assert_allclose(p1, exact, atol=1e-12)
+    assert np.trace(p2) < 0.8 * np.trace(exact)
