@@ -14,6 +14,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/launch', glob('launch/*.launch.yaml')),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
+        ('share/' + package_name + '/config/formations', glob('config/formations/*.yaml')),
         ('share/' + package_name + '/worlds', glob('worlds/*.yaml')),
         ('share/' + package_name + '/maps', glob('maps/*.npz')),
     ],

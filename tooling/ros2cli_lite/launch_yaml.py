@@ -50,6 +50,7 @@ class ProcessSpec:
     respawn_delay: float = 0.0
     sigterm_timeout: float = SIGTERM_TIMEOUT
     sigkill_timeout: float = SIGKILL_TIMEOUT
+    on_exit_shutdown: bool = False  # `on_exit: shutdown`: this process ending ends the launch
 
 
 @dataclasses.dataclass
@@ -67,7 +68,8 @@ class Scope:
 _COMMON = {'if': 'str', 'unless': 'str'}
 _PROCESS = {'cwd': 'str', 'name': 'str', 'launch-prefix': 'str', 'output': 'str', 'shell': 'bool',
             'emulate_tty': 'bool', 'sigterm_timeout': 'str', 'sigkill_timeout': 'str', 'respawn': 'bool',
-            'respawn_delay': 'float', 'respawn_max_retries': 'int', 'env': 'list', 'args': 'str'}
+            'respawn_delay': 'float', 'respawn_max_retries': 'int', 'env': 'list', 'args': 'str',
+            'on_exit': 'str'}
 # Attributes (and their YAML types) the real launch / launch_ros YAML parsers read; launch_yaml
 # rejects any other key ("Unexpected key(s) found") and a non-string where it wants 'str'.
 ATTRIBUTES: dict[str, dict[str, str]] = {
@@ -344,6 +346,11 @@ class LaunchBuilder:
             respawn_delay=float(_text(attrs.get('respawn_delay', 0.0), scope)),
             sigterm_timeout=float(_text(attrs.get('sigterm_timeout', SIGTERM_TIMEOUT), scope)),
             sigkill_timeout=float(_text(attrs.get('sigkill_timeout', SIGKILL_TIMEOUT), scope)))
+        if 'on_exit' in attrs:
+            on_exit = _text(attrs['on_exit'], scope)
+            if on_exit != 'shutdown':  # the only on_exit value launch's frontend accepts as an attribute
+                raise CliError(f"Invalid on_exit '{on_exit}' for '{label}': expected shutdown")
+            spec.on_exit_shutdown = True
         self.processes.append(spec)
         return spec
 
@@ -441,6 +448,7 @@ class Supervisor:
         self.shutdown_reason: str | None = None
         self.shutdown_signals = 0
         self.failed = False
+        self.exit_code: int | None = None  # of the first `on_exit: shutdown` process that ended
 
     def say(self, level: str, who: str, text: str) -> None:
         self.write(sys.stdout, f'[{level}] [{who}]: {text}')
@@ -537,8 +545,14 @@ class Supervisor:
         else:
             self.say('ERROR', child.name, f"process has died [pid {child.proc.pid}, exit code {code}, "
                                           f"cmd '{' '.join(p for p in child.spec.cmd if p.strip())}'].")
-            if self.shutdown_reason is None:
+            if self.shutdown_reason is None and not child.spec.on_exit_shutdown:
                 self.failed = True
+        if child.spec.on_exit_shutdown and self.shutdown_reason is None:
+            self.exit_code = code
+            self.request_shutdown(f"process[{child.name}] exited with code {code} (on_exit: shutdown), "
+                                  'shutting down')
+            child.done = True
+            return
         if child.spec.respawn and self.shutdown_reason is None:
             child.respawn_at = now + child.spec.respawn_delay
         else:
@@ -580,7 +594,12 @@ class Supervisor:
             time.sleep(POLL_PERIOD)
         if self.log is not None:
             self.log.close()
-        return 1 if self.failed else 0
+        if self.failed:
+            return 1
+        # Unlike launch (which returns 0 after a Shutdown action), the launcher's exit code
+        # follows the on_exit: shutdown process, so a script can use the launch as one command.
+        return self.exit_code if self.exit_code is not None and self.exit_code >= 0 else \
+            (0 if self.exit_code is None else 1)
 
 
 # --- command line -----------------------------------------------------------

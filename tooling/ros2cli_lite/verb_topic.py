@@ -12,6 +12,8 @@ from ros2cli_lite.cli import make_parser
 from ros2cli_lite.errors import CliError
 from ros2cli_lite.graph import DEFAULT_SPIN_TIME, cli_node, discover, is_hidden_name, spin_for, spin_until
 
+# How long `pub --once` waits for matched readers to acknowledge [s].
+ACK_TIMEOUT = 5.0
 # Seconds between `ros2 topic hz` reports (ros2cli prints once per second).
 HZ_PRINT_PERIOD = 1.0
 # Default window of `ros2 topic hz` [messages] (ros2cli: 10000).
@@ -233,7 +235,8 @@ def _hz(args: argparse.Namespace) -> int:
 
 
 def _pub(args: argparse.Namespace) -> int:
-    from rclpy.qos import QoSProfile
+    from rclpy.duration import Duration
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
     topic = _resolve(args.topic_name)
     cls = msgutil.import_type(args.message_type)
     values = msgutil.parse_yaml_dict(args.values)
@@ -260,6 +263,10 @@ def _pub(args: argparse.Namespace) -> int:
             if args.print_nth and count % args.print_nth == 0:
                 print('publishing #%d: %r\n' % (count, msg), flush=True)
             if times and count >= times:
+                # A reader the writer has matched may not have matched the writer yet;
+                # for reliable QoS wait until every matched reader acknowledged.
+                if qos.reliability == ReliabilityPolicy.RELIABLE:
+                    publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT))
                 spin_for(node, args.keep_alive)
                 return 0
             if period is None:

@@ -12,10 +12,14 @@ import numpy as np  # noqa: E402
 ROBOT_COLOURS = ['tab:green', 'tab:blue', 'tab:orange', 'tab:purple', 'tab:brown']
 
 
-def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_path: np.ndarray,
+def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_paths: list,
                   local_paths: list, replan_points: list, samples: list, nees_upper: float, dof: int,
-                  risk: tuple[np.ndarray, tuple[float, float, float]] | None = None) -> list[pathlib.Path]:
-    """Write trajectories.png, nees.png, errors.png and shape_error.png; return their paths."""
+                  risk: tuple[np.ndarray, tuple[float, float, float]] | None = None,
+                  shortcut_points: list | None = None) -> list[pathlib.Path]:
+    """Write trajectories.png, nees.png, errors.png and shape_error.png; return their paths.
+
+    global_paths: every global plan (n_i, 2) in order (the last one solid, earlier ones dotted).
+    """
     out_dir = pathlib.Path(out_dir)
     written = []
     fig, ax = plt.subplots(figsize=(9, 7))
@@ -23,8 +27,12 @@ def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_path:
         grid, (x0, y0, res) = risk
         h, w = grid.shape
         ax.imshow(grid, origin='lower', extent=(x0, x0 + w * res, y0, y0 + h * res), cmap='Greys', vmin=0, vmax=0.3)
-    for seg in world.static_segments():
+    for seg in world.static_segments(np.inf, {d.name: True for d in world.doors}):
         ax.plot([seg[0], seg[2]], [seg[1], seg[3]], color='k', lw=1.0)
+    for door in world.doors:
+        seg = door.segment
+        ax.plot([seg[0], seg[2]], [seg[1], seg[3]], color='tab:red' if not door.open else 'tab:olive', lw=2.5,
+                label=f'door {door.name} ({"closed" if not door.open else "open"} at start)')
     for i, (robot, traj) in enumerate(trajectories.items()):
         traj = np.asarray(traj).reshape(-1, 2)
         if len(traj):
@@ -32,11 +40,17 @@ def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_path:
     for path in local_paths[:: max(1, len(local_paths) // 20)]:
         if len(path):
             ax.plot(path[:, 0], path[:, 1], color='tab:red', lw=0.6, alpha=0.5)
-    if len(global_path):
-        ax.plot(global_path[:, 0], global_path[:, 1], '--', color='tab:cyan', lw=1.5, label='global path')
+    paths = [np.asarray(g).reshape(-1, 2) for g in global_paths if len(g)]
+    for k, path in enumerate(paths):
+        last = k == len(paths) - 1
+        ax.plot(path[:, 0], path[:, 1], '--' if last else ':', color='tab:cyan', lw=1.5,
+                label='global path' if last else ('earlier global path' if k == 0 else None))
     if replan_points:
         pts = np.asarray(replan_points)
         ax.plot(pts[:, 0], pts[:, 1], 'rx', ms=10, mew=2, label='replanning')
+    if shortcut_points:
+        pts = np.asarray(shortcut_points)
+        ax.plot(pts[:, 0], pts[:, 1], 'm^', ms=9, label='later waypoint chosen')
     ax.plot(*world.goal, 'r*', ms=14, label='goal')
     ax.set_aspect('equal')
     ax.set_xlabel('x [m]')
@@ -48,7 +62,8 @@ def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_path:
         t = np.array([s['t'] for s in samples])
         fig, ax = plt.subplots(figsize=(8, 3.5))
         ax.plot(t, [s['nees'] / dof for s in samples], lw=1, label='NEES / dim')
-        ax.axhline(nees_upper / dof, color='r', ls='--', label='95 % upper bound / dim')
+        ax.axhline(nees_upper / dof, color='r', ls='--', label='95 % upper bound / dim (one run)')
+        ax.set_title(f'MD-EKF consistency (dim {dof})')
         ax.set_xlabel('sim time [s]')
         ax.set_ylabel('consistency ratio')
         ax.set_yscale('log')
@@ -69,6 +84,7 @@ def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_path:
         ax.plot(t, [s['shape'] for s in samples], lw=1)
         ax.set_xlabel('sim time [s]')
         ax.set_ylabel('shape error [m]')
+        ax.set_title('Formation shape error (RMS follower distance to its polygon slot, ground truth)')
         written.append(_save(fig, out_dir / 'shape_error.png'))
     return written
 

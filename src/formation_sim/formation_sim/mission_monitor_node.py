@@ -8,7 +8,9 @@ launch file (on_exit: shutdown) use its exit code.
 """
 from __future__ import annotations
 
+import collections
 import json
+import math
 import pathlib
 import sys
 import time
@@ -17,11 +19,12 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from formation_msgs.msg import FormationState, MissionStatus
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
 
 from formation_control.core import spring_damper
@@ -32,6 +35,20 @@ from formation_sim.paths import resolve_world_path
 STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+SENSOR_QOS = qos_profile_sensor_data
+TRUTH_BUFFER = 200            # ground-truth poses kept per robot (10 s at 20 Hz)
+PENDING_STATES = 50           # states waiting for ground truth to cover their stamp
+ROBOT_RADIUS = 0.4            # sim collision disc [m] (min_clearance_m is disc to wall)
+SHORTCUT_JUMP = 10            # a target waypoint this many waypoints past the previous one is a shortcut [1]
+LOCAL_PATH_HISTORY = 400      # local paths kept for the figure
+
+
+def _stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _yaw(q) -> float:
+    return float(math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z)))
 
 
 class MissionMonitor(Node):
@@ -46,40 +63,65 @@ class MissionMonitor(Node):
         self._declare('results_dir', 'results', 'Directory for results/<scenario>/')
         self._declare('goal_tolerance', 1.0, 'Leader distance to the goal counted as reached [m]')
         self._declare('timeout', 600.0, 'Mission time limit [s, sim time]')
+        self._declare('timeout_override', 0.0, 'If > 0, replaces timeout [s, sim time] (launch arg)')
+        self._declare('wall_timeout', 0.0, 'If > 0, ends the mission after this wall time [s]')
         self._declare('progress_period', 10.0, 'Progress print period [s, sim time]')
         self._declare('figures', True, 'Write PNG figures at the end')
         p = self.get_parameter
         self.scenario = str(p('scenario').value)
-        self.robot_ids = [f'robot{i}' for i in range(int(p('robots').value))]
-        world_path = resolve_world_path(str(p('world').value))
-        self.world = load_world(world_path)
+        robots = int(p('robots').value)
+        if not 1 <= robots <= 5:
+            raise ValueError(f'parameter robots: must be 1..5, got {robots}')
+        self.robot_ids = [f'robot{i}' for i in range(robots)]
+        self.world = load_world(resolve_world_path(str(p('world').value)))
         self.goal = np.asarray(self.world.goal, dtype=float)
+        self.timeout = float(p('timeout_override').value) or float(p('timeout').value)
         self.offsets = spring_damper.formation_offsets(len(self.robot_ids), float(p('spacing').value))
         self.out_dir = pathlib.Path(str(p('results_dir').value)) / self.scenario
         self.wall_start = time.monotonic()
-        self.truth: dict[str, np.ndarray] = {}
+        self.truth: dict[str, collections.deque] = {r: collections.deque(maxlen=TRUTH_BUFFER) for r in self.robot_ids}
+        self.pending: collections.deque = collections.deque(maxlen=PENDING_STATES)
         self.samples: list[dict] = []
         self.trajectories: dict[str, list[list[float]]] = {r: [] for r in self.robot_ids}
         self.collisions = 0
         self.replans = 0
         self.risk_threshold = float('nan')
+        self.mission_state = -1
+        self.mission_reason = ''
         self.current_waypoint = -1
+        self.target_waypoint = -1
+        self.max_waypoint_jump = 0
+        self.shortcut_points: list[list[float]] = []
         self.filter_name = ''
         self.global_path = np.zeros((0, 2))
+        self.global_paths: list[np.ndarray] = []
         self.local_paths: list[np.ndarray] = []
         self.replan_points: list[list[float]] = []
+        self.risk_grid: tuple[np.ndarray, tuple[float, float, float]] | None = None
+        self.scan_wall: dict[float, float] = {}
         self.cycle_ms: list[float] = []
-        self.messages_dropped = 0
+        self.diag_cycle_ms: list[float] = []
+        self.stage_ms: dict[str, list[float]] = collections.defaultdict(list)
+        self.local_cycle = {'median': None, 'p99': None}
+        self.scan_stamps: set[float] = set()
+        self.state_stamps: set[float] = set()
+        self.diag_dropped = 0
+        self.states_received = 0
         self.outcome: str | None = None
+        self.end_time = 0.0
         self.last_progress = -1e9
         for robot in self.robot_ids:
             self.create_subscription(Odometry, f'/{robot}/ground_truth',
                                      lambda msg, r=robot: self.on_ground_truth(r, msg), STATE_QOS)
+        self.create_subscription(LaserScan, f'/{self.robot_ids[0]}/scan', self.on_leader_scan, SENSOR_QOS)
         self.create_subscription(FormationState, '/formation/state', self.on_state, STATE_QOS)
-        self.create_subscription(UInt32, '/sim/collisions', self.on_collisions, STATE_QOS)
+        self.create_subscription(UInt32, '/sim/collisions', self.on_collisions, LATCHED_QOS)
         self.create_subscription(MissionStatus, '/mission/status', self.on_status, STATE_QOS)
+        self.create_subscription(MissionStatus, '/planning/local_status', self.on_local_status, STATE_QOS)
         self.create_subscription(Path, '/planning/global_path', self.on_global_path, LATCHED_QOS)
         self.create_subscription(Path, '/planning/local_path', self.on_local_path, STATE_QOS)
+        self.create_subscription(OccupancyGrid, '/planning/risk_map_grid', self.on_risk_grid, LATCHED_QOS)
+        self.create_subscription(OccupancyGrid, '/planning/local_risk_map_grid', self.on_local_grid, LATCHED_QOS)
         self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, STATE_QOS)
         self.create_timer(0.5, self.on_tick)
 
@@ -91,37 +133,93 @@ class MissionMonitor(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def on_ground_truth(self, robot: str, msg: Odometry) -> None:
-        """Store the latest true pose of a robot."""
-        q = msg.pose.pose.orientation
-        yaw = float(np.arctan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z)))
-        pose = np.array([msg.pose.pose.position.x, msg.pose.pose.position.y, yaw])
-        self.truth[robot] = pose
+        """Buffer a robot's true pose by stamp and extend its trajectory."""
+        pose = np.array([msg.pose.pose.position.x, msg.pose.pose.position.y, _yaw(msg.pose.pose.orientation)])
+        self.truth[robot].append((_stamp_s(msg.header.stamp), pose))
         traj = self.trajectories[robot]
-        if not traj or np.hypot(pose[0] - traj[-1][0], pose[1] - traj[-1][1]) > 0.05:
+        if not traj or math.hypot(pose[0] - traj[-1][0], pose[1] - traj[-1][1]) > 0.05:
             traj.append([float(pose[0]), float(pose[1])])
 
+    def latest_truth(self, robot: str) -> np.ndarray | None:
+        """Return the newest true pose of a robot, or None."""
+        return self.truth[robot][-1][1] if self.truth[robot] else None
+
+    def truth_at(self, robot: str, t: float) -> np.ndarray | None:
+        """Return the true pose at stamp t [s] (linear interpolation), None if not covered yet."""
+        buf = self.truth[robot]
+        if not buf or t > buf[-1][0] + 1e-6 or t < buf[0][0] - 1e-6:
+            return None
+        times = np.array([b[0] for b in buf])
+        k = int(np.searchsorted(times, t))
+        if k == 0 or times[k - 1] == t:
+            return buf[max(k - 1, 0)][1] if k else buf[0][1]
+        (t0, p0), (t1, p1) = buf[k - 1], buf[k]
+        w = (t - t0) / max(t1 - t0, 1e-9)
+        out = p0 + w * (p1 - p0)
+        out[2] = p0[2] + w * math.remainder(p1[2] - p0[2], 2 * math.pi)
+        return out
+
+    def on_leader_scan(self, msg: LaserScan) -> None:
+        """Note when each leader scan arrived (start of the leader cycle, wall clock)."""
+        t = round(_stamp_s(msg.header.stamp), 3)
+        self.scan_wall[t] = time.monotonic()
+        self.scan_stamps.add(t)
+        if len(self.scan_wall) > 100:
+            for key in sorted(self.scan_wall)[:50]:
+                del self.scan_wall[key]
+
+    def on_local_grid(self, msg: OccupancyGrid) -> None:
+        """End of the leader cycle: the local risk map of a scan stamp was planned on (scan → plan latency)."""
+        start = self.scan_wall.get(round(_stamp_s(msg.header.stamp), 3))
+        if start is not None:
+            self.cycle_ms.append(1e3 * (time.monotonic() - start))
+
     def on_state(self, msg: FormationState) -> None:
-        """Score the estimate against ground truth (NEES, errors)."""
-        if list(msg.robot_ids) != self.robot_ids or any(r not in self.truth for r in self.robot_ids):
+        """Queue a state for scoring once ground truth covers its stamp."""
+        if list(msg.robot_ids) != self.robot_ids:
             return
+        self.states_received += 1
         self.filter_name = msg.filter
+        self.state_stamps.add(round(_stamp_s(msg.header.stamp), 3))
+        self.pending.append(msg)
+        self.score_pending()
+
+    def score_pending(self) -> None:
+        """Score every queued state whose stamp ground truth now covers (NEES, errors, shape)."""
+        keep = collections.deque(maxlen=PENDING_STATES)
+        while self.pending:
+            msg = self.pending.popleft()
+            t = _stamp_s(msg.header.stamp)
+            truths = [self.truth_at(r, t) for r in self.robot_ids]
+            if any(p is None for p in truths):
+                if self.truth[self.robot_ids[0]] and t >= self.truth[self.robot_ids[0]][0][0]:
+                    keep.append(msg)  # not covered yet; older than the buffer: dropped
+                continue
+            self.score(msg, np.stack(truths), t)
+        self.pending = keep
+
+    def score(self, msg: FormationState, truth: np.ndarray, t: float) -> None:
+        """Append one scored sample."""
         estimate = np.asarray(msg.state, dtype=float)
         cov = np.asarray(msg.covariance, dtype=float).reshape(estimate.size, estimate.size)
-        truth = np.stack([self.truth[r] for r in self.robot_ids])
         error = evaluation.leader_centric_error(estimate, truth)
         try:
             value = evaluation.nees(error, cov)
         except np.linalg.LinAlgError:
             return
-        absolute = np.array([[p.x, p.y, p.theta] for p in msg.absolute_poses])
+        absolute = np.array([[p.x, p.y, p.theta] for p in msg.absolute_poses]).reshape(-1, 3)
+        if absolute.shape != truth.shape:
+            return
         abs_err = absolute - truth
         abs_err[:, 2] = np.arctan2(np.sin(abs_err[:, 2]), np.cos(abs_err[:, 2]))
-        sigma = np.array([np.sqrt(np.diag(np.asarray(p.covariance).reshape(3, 3))) for p in msg.absolute_poses])
+        sigma = np.array([np.sqrt(np.clip(np.diag(np.asarray(p.covariance).reshape(3, 3)), 0, None))
+                          for p in msg.absolute_poses])
+        k = min(1, len(abs_err) - 1)
         self.samples.append({
-            't': msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, 'nees': value,
+            't': t, 'nees': value,
             'pos_err2': float(np.mean(np.sum(abs_err[:, :2] ** 2, axis=1))),
             'head_err2': float(np.mean(abs_err[:, 2] ** 2)),
-            'err1': abs_err[min(1, len(abs_err) - 1)].tolist(), 'sigma1': sigma[min(1, len(sigma) - 1)].tolist(),
+            'err1': abs_err[k].tolist(), 'sigma1': sigma[k].tolist(),
             'shape': evaluation.shape_error(truth, self.offsets[1:]),
         })
 
@@ -130,55 +228,100 @@ class MissionMonitor(Node):
         self.collisions = max(self.collisions, int(msg.data))
 
     def on_status(self, msg: MissionStatus) -> None:
-        """Track replans, the chosen threshold and the waypoint."""
-        if msg.replans > self.replans and 'robot0' in self.truth:
-            self.replan_points.append(self.truth['robot0'][:2].tolist())
+        """Track replans, the chosen threshold and the global planner's state."""
+        leader = self.latest_truth(self.robot_ids[0])
+        if msg.replans > self.replans and leader is not None:
+            self.replan_points.append(leader[:2].tolist())
         self.replans = max(self.replans, int(msg.replans))
-        if np.isfinite(msg.risk_threshold) and msg.risk_threshold > 0:
+        if math.isfinite(msg.risk_threshold) and msg.risk_threshold > 0:
             self.risk_threshold = float(msg.risk_threshold)
-        self.current_waypoint = int(msg.current_waypoint)
+        self.mission_state = int(msg.state)
+        self.mission_reason = str(msg.reason)
+
+    def on_local_status(self, msg: MissionStatus) -> None:
+        """Track the local planner's target waypoint and its forward jumps (Fig. 4 shortcut)."""
+        target = int(msg.current_waypoint)
+        if msg.state == MissionStatus.EXECUTING and target >= 0:
+            if self.target_waypoint >= 0 and target - self.target_waypoint > self.max_waypoint_jump:
+                self.max_waypoint_jump = target - self.target_waypoint
+                leader = self.latest_truth(self.robot_ids[0])
+                if self.max_waypoint_jump >= SHORTCUT_JUMP and leader is not None:
+                    self.shortcut_points.append(leader[:2].tolist())
+            self.target_waypoint = target
+        self.current_waypoint = target
 
     def on_global_path(self, msg: Path) -> None:
-        """Keep the latest global path."""
+        """Keep the latest and every distinct global path."""
         self.global_path = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses]).reshape(-1, 2)
+        self.global_paths.append(self.global_path)
+        self.target_waypoint = -1  # waypoint indices restart with a new plan
 
     def on_local_path(self, msg: Path) -> None:
-        """Keep a thinned history of local paths."""
-        path = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses]).reshape(-1, 2)
-        if not self.local_paths or len(self.local_paths) < 200:
+        """Keep a bounded history of local paths."""
+        if len(self.local_paths) < LOCAL_PATH_HISTORY:
+            path = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses]).reshape(-1, 2)
             self.local_paths.append(path)
 
+    def on_risk_grid(self, msg: OccupancyGrid) -> None:
+        """Keep the global risk map (0-100) for the trajectory figure."""
+        info = msg.info
+        grid = np.asarray(msg.data, dtype=float).reshape(info.height, info.width) / 100.0
+        self.risk_grid = (np.where(grid < 0, 0.0, grid),
+                          (info.origin.position.x, info.origin.position.y, info.resolution))
+
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
-        """Collect the leader's cycle time and message drops from other nodes' diagnostics."""
+        """Collect the leader's stage timings and message drops from other nodes' diagnostics."""
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
-            if 'leader_cycle_ms' in values:
-                try:
-                    self.cycle_ms.append(float(values['leader_cycle_ms']))
-                except ValueError:
-                    pass
-            if 'messages_dropped' in values:
-                try:
-                    self.messages_dropped = max(self.messages_dropped, int(values['messages_dropped']))
-                except ValueError:
-                    pass
+            try:
+                if 'leader_cycle_ms' in values:
+                    self.diag_cycle_ms.append(float(values['leader_cycle_ms']))
+                if status.name.startswith('md_ekf'):
+                    for key, value in values.items():
+                        if key.startswith('time_') and key.endswith('_ms'):
+                            self.stage_ms[key[5:-3]].append(float(value))
+                if 'cycle_ms_median' in values and 'local' in status.name:
+                    self.local_cycle = {'median': float(values['cycle_ms_median']),
+                                        'p99': float(values['cycle_ms_p99'])}
+                if 'messages_dropped' in values:
+                    self.diag_dropped = max(self.diag_dropped, int(values['messages_dropped']))
+            except ValueError:
+                continue
 
     def on_tick(self) -> None:
         """Print progress and decide whether the mission is over."""
-        if self.outcome is not None or 'robot0' not in self.truth:
+        self.score_pending()
+        leader = self.latest_truth(self.robot_ids[0])
+        if self.outcome is not None or leader is None:
             return
         now = self.now_s()
-        distance = float(np.hypot(*(self.truth['robot0'][:2] - self.goal)))
+        distance = float(np.hypot(*(leader[:2] - self.goal)))
         if now - self.last_progress >= float(self.get_parameter('progress_period').value):
             self.last_progress = now
-            print(f'[mission] t={now:7.1f} s  distance_to_goal={distance:6.2f} m  waypoint={self.current_waypoint}'
-                  f'  replans={self.replans}  collisions={self.collisions}', flush=True)
+            wall = time.monotonic() - self.wall_start
+            print(f'[mission] t={now:6.1f} s (wall {wall:5.0f} s)  distance_to_goal={distance:6.2f} m  '
+                  f'waypoint={self.current_waypoint}  replans={self.replans}  collisions={self.collisions}  '
+                  f'states={self.states_received}', flush=True)
+        wall_timeout = float(self.get_parameter('wall_timeout').value)
         if self.collisions > 0:
             self.outcome = 'collision'
         elif distance <= float(self.get_parameter('goal_tolerance').value):
             self.outcome = 'goal_reached'
-        elif now >= float(self.get_parameter('timeout').value):
+        elif now >= self.timeout:
             self.outcome = 'timeout'
+        elif wall_timeout > 0 and time.monotonic() - self.wall_start >= wall_timeout:
+            self.outcome = 'wall_timeout'
+        if self.outcome is not None:
+            self.end_time = now
+
+    def door_distances(self) -> dict[str, float]:
+        """Return, per door of the world, the leader's closest true approach to the door's centre [m]."""
+        leader = np.array(self.trajectories[self.robot_ids[0]]).reshape(-1, 2)
+        out = {}
+        for door in self.world.doors:
+            centre = 0.5 * (np.asarray(door.segment[:2]) + np.asarray(door.segment[2:]))
+            out[door.name] = float(np.min(np.linalg.norm(leader - centre, axis=1))) if len(leader) else None
+        return out
 
     def summary(self) -> dict:
         """Return the summary.json content."""
@@ -186,26 +329,41 @@ class MissionMonitor(Node):
         dof = 3 * len(self.robot_ids)
         _, upper = evaluation.chi2_bounds(dof, 1)
         cycle = np.array(self.cycle_ms)
-        leader_path = np.array(self.trajectories['robot0']).reshape(-1, 2)
-        clear = [evaluation_clearance(self.world, np.array(self.trajectories[r]).reshape(-1, 2))
-                 for r in self.robot_ids]
+        leader_path = np.array(self.trajectories[self.robot_ids[0]]).reshape(-1, 2)
+        open_doors = {d.name: True for d in self.world.doors}  # doors that open must not count as walls
+        segments = self.world.static_segments(math.inf, open_doors)
+        clear = [evaluation.min_clearance(np.array(self.trajectories[r]).reshape(-1, 2), segments, ROBOT_RADIUS)
+                 for r in self.robot_ids if self.trajectories[r]]
+        seen = sorted(self.scan_stamps)
+        settled = [s for s in seen if s < (seen[-1] - 1.0)] if seen else []  # the last second may be in flight
+        dropped = sum(1 for s in settled if s not in self.state_stamps and s >= min(self.state_stamps, default=0))
+        stage = {k: {'median': float(np.median(v)), 'p99': float(np.percentile(v, 99)), 'samples': len(v)}
+                 for k, v in self.stage_ms.items() if v}
         return {
-            'scenario': self.scenario, 'robots': len(self.robot_ids),
+            'scenario': self.scenario, 'world': self.world.name, 'robots': len(self.robot_ids),
             'goal_reached': self.outcome == 'goal_reached', 'outcome': self.outcome,
             'collisions': self.collisions, 'min_clearance_m': float(min(clear)) if clear else None,
-            'mission_time_s': self.now_s(), 'wall_time_s': time.monotonic() - self.wall_start,
+            'mission_time_s': self.end_time or self.now_s(), 'wall_time_s': time.monotonic() - self.wall_start,
             'path_length_m': evaluation.path_length(leader_path), 'replans': self.replans,
+            'replan_points': self.replan_points,
             'risk_threshold': self.risk_threshold, 'filter': self.filter_name,
-            'anees': float(nees.mean() / dof) * dof if nees.size else None,
+            'anees': float(nees.mean() / dof) if nees.size else None,
             'nees_dof': dof, 'nees_upper_bound_95': upper,
             'nees_below_upper_fraction': float(np.mean(nees <= upper)) if nees.size else None,
             'position_rmse_m': float(np.sqrt(np.mean([s['pos_err2'] for s in self.samples]))) if self.samples else None,
             'heading_rmse_rad': float(np.sqrt(np.mean([s['head_err2'] for s in self.samples]))) if self.samples else None,
+            'max_shape_error_m': float(max(s['shape'] for s in self.samples)) if self.samples else None,
             'leader_cycle_ms': {'median': float(np.median(cycle)) if cycle.size else None,
                                 'p99': float(np.percentile(cycle, 99)) if cycle.size else None,
-                                'samples': int(cycle.size)},
-            'messages_dropped': self.messages_dropped,
-            'state_samples': len(self.samples),
+                                'samples': int(cycle.size),
+                                'what': 'wall time from the leader scan reaching the monitor to the local risk map '
+                                        'of that scan stamp (extraction, gather, MD-EKF, fusion, local map, plan, DDS)'},
+            'md_ekf_stage_ms': stage, 'local_planner_cycle_ms': self.local_cycle,
+            'messages_dropped': int(dropped + self.diag_dropped),
+            'state_samples': len(self.samples), 'states_received': self.states_received,
+            'max_waypoint_jump': self.max_waypoint_jump, 'shortcut_points': self.shortcut_points,
+            'door_distance_m': self.door_distances(), 'global_plans': len(self.global_paths),
+            'last_mission_state': self.mission_state, 'last_mission_reason': self.mission_reason,
         }
 
     def write_results(self) -> dict:
@@ -215,19 +373,11 @@ class MissionMonitor(Node):
         (self.out_dir / 'summary.json').write_text(json.dumps(summary, indent=2))
         if bool(self.get_parameter('figures').value):
             from formation_sim import mission_figures
-            mission_figures.write_figures(self.out_dir, self.world, self.trajectories, self.global_path,
+            mission_figures.write_figures(self.out_dir, self.world, self.trajectories, self.global_paths,
                                           self.local_paths, self.replan_points, self.samples,
-                                          summary['nees_upper_bound_95'], summary['nees_dof'])
+                                          summary['nees_upper_bound_95'], summary['nees_dof'], self.risk_grid,
+                                          self.shortcut_points)
         return summary
-
-
-def evaluation_clearance(world, points: np.ndarray) -> float:
-    """Return the smallest distance [m] from trajectory points to any wall (robot centre)."""
-    if len(points) == 0:
-        return float('inf')
-    segments = world.static_segments()
-    d = evaluation.points_to_segments_distance(points, segments)
-    return float(d.min())
 
 
 def main(args: list[str] | None = None) -> None:
@@ -247,7 +397,7 @@ def main(args: list[str] | None = None) -> None:
             node.outcome = node.outcome or 'interrupted'
             node.write_results()
     except (ValueError, OSError) as exc:
-        print(f'mission_monitor: {exc}', file=sys.stderr)
+        print(f'mission_monitor: {str(exc).splitlines()[0]}', file=sys.stderr)
         code = 2
     finally:
         if node is not None:

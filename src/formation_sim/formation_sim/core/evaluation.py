@@ -58,3 +58,11 @@ def points_to_segments_distance(points: np.ndarray, segments: np.ndarray) -> np.
     t = np.clip(np.sum((points[:, None] - a) * ab, axis=2) / np.maximum(np.sum(ab * ab, axis=2), 1e-12), 0.0, 1.0)
     nearest = a + t[..., None] * ab
     return np.min(np.linalg.norm(points[:, None] - nearest, axis=2), axis=1)
+
+
+def min_clearance(points: np.ndarray, segments: np.ndarray, radius: float) -> float:
+    """Return the smallest gap [m] between a disc of `radius` at any point (n, 2) and the segments (k, 4)."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(points) == 0:
+        return float('inf')
+    return float(points_to_segments_distance(points, segments).min() - radius)
