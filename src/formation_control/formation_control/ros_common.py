@@ -2,19 +2,17 @@
 from __future__ import annotations
 
 import math
-import sys
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from formation_control.core.safety import GuardParams
+from formation_control.node_runtime import ConfigError, run_node as run  # noqa: F401 - re-exported
 from formation_control.core.spring_damper import SpringDamperParams
 
 # Formation state, paths, commands: reliable, a short queue (the newest matters, none may be corrupted).
@@ -25,10 +23,6 @@ DIAGNOSTICS_QOS = STATE_QOS
 SCAN_QOS = qos_profile_sensor_data
 DIAGNOSTICS_PERIOD = 1.0  # [s]
 WARN_THROTTLE = 2.0  # [s]
-
-
-class ConfigError(ValueError):
-    """A bad parameter: the node stops at start with one line on stderr."""
 
 
 def declare(node: Node, name: str, default: Any, description: str) -> Any:
@@ -112,57 +106,3 @@ def stamp_seconds(stamp: Any) -> float:
 def finite_xy(points: np.ndarray) -> np.ndarray:
     """Return the finite rows of (k,2)."""
     return points[np.all(np.isfinite(points), axis=1)]
-
-
-def _params_file_problem(path: str) -> str:
-    """Return why a ROS params file is unusable ('' if it looks fine): missing, bad YAML, bad layout."""
-    import yaml
-    try:
-        with open(path, encoding='utf-8') as handle:
-            content = yaml.safe_load(handle)
-    except OSError as exc:
-        return exc.strerror or 'cannot be read'
-    except yaml.YAMLError as exc:
-        return f'invalid YAML ({str(exc).splitlines()[0]})'
-    if not isinstance(content, dict) or not all(
-            isinstance(v, dict) and isinstance(v.get('ros__parameters'), dict) for v in content.values()):
-        return 'expected "<node or /**>: ros__parameters: {...}"'
-    return ''
-
-
-def run(name: str, factory: Callable[[], Node], args: list[str] | None) -> None:
-    """Spin the node from factory until shutdown; a bad parameter exits 2 with one line on stderr."""
-    argv = sys.argv if args is None else args
-    for i, arg in enumerate(argv[:-1]):
-        if arg == '--params-file':
-            problem = _params_file_problem(argv[i + 1])
-            if problem:
-                print(f'{name}: parameter file {argv[i + 1]}: {problem}', file=sys.stderr)
-                sys.exit(2)
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:  # noqa: BLE001 - rcl reports bad arguments / params files this way
-        print(f'{name}: bad arguments or parameter file: {str(exc).splitlines()[0]}', file=sys.stderr)
-        sys.exit(2)
-    node = None
-    code = 0
-    try:
-        node = factory()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as exc:
-        print(f'{name}: {exc}', file=sys.stderr)
-        code = 2
-    except Exception as exc:  # noqa: BLE001 - parameter type errors from declare_parameter
-        if node is not None:
-            raise
-        print(f'{name}: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    if code:
-        sys.exit(code)

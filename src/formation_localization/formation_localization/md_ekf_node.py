@@ -10,17 +10,15 @@ translates messages, parameters and timers.
 """
 from __future__ import annotations
 
-import sys
 
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from formation_control.node_runtime import run_node
 from formation_msgs.msg import FeatureObservations, FormationState, StochasticMap as StochasticMapMsg
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data)
 
@@ -264,29 +262,10 @@ class MdEkfNode(Node):
         self.diag_pub.publish(arr)
 
 
-def main(args: list[str] | None = None) -> int:
-    """Run the md_ekf node."""
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:  # noqa: BLE001 - e.g. an unreadable --params-file: one line, no traceback
-        print(f'md_ekf: cannot start: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}', file=sys.stderr)
-        return 1
-    node = None
-    try:
-        node = MdEkfNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, TypeError, ParameterException) as exc:
-        print(f'md_ekf: {str(exc).splitlines()[0]}', file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+def main(args: list[str] | None = None) -> None:
+    """Run the md_ekf node until shutdown; a bad parameter or file exits 2 with one line on stderr."""
+    run_node('md_ekf', MdEkfNode, args)
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    main()

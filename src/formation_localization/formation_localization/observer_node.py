@@ -13,18 +13,16 @@ The algorithm lives in formation_localization.core.extraction.
 from __future__ import annotations
 
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from functools import partial
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from formation_control.node_runtime import ConfigError, run_node
 from formation_msgs.msg import FeatureObservations
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
@@ -66,10 +64,6 @@ EXTRACTION_PARAMETERS: dict[str, tuple[object, str]] = {
     'corner_min_angle_deg': (60.0, 'Smallest angle between the two lines of a corner [deg].'),
     'corner_max_gap': (0.3, 'Largest distance from a corner to either line end point [m].'),
 }
-
-
-class ConfigError(Exception):
-    """A parameter value that stops the node at start."""
 
 
 @dataclass
@@ -270,34 +264,8 @@ class ObserverNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the observer until shutdown; a bad parameter exits non-zero with one line on stderr."""
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:  # noqa: BLE001 - rcl reports bad arguments / params files this way
-        print(f'observer: bad arguments or parameter file: {str(exc).splitlines()[0]}', file=sys.stderr)
-        sys.exit(2)
-    node = None
-    code = 0
-    try:
-        node = ObserverNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as exc:
-        print(f'observer: {exc}', file=sys.stderr)
-        code = 2
-    except Exception as exc:  # noqa: BLE001 - parameter type errors from declare_parameter
-        if node is not None:
-            raise
-        print(f'observer: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    if code:
-        sys.exit(code)
+    """Run the observer node until shutdown; a bad parameter or file exits 2 with one line on stderr."""
+    run_node('observer', ObserverNode, args)
 
 
 if __name__ == '__main__':

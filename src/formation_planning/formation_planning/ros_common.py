@@ -3,20 +3,18 @@ from __future__ import annotations
 
 import array
 import math
-import sys
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from formation_msgs.msg import RiskMap as RiskMapMsg
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
+from formation_control.node_runtime import ConfigError, run_node as run  # noqa: F401 - re-exported
 from formation_planning.core.grid import GridSpec
 from formation_planning.core.risk_map import occupancy_values
 
@@ -30,10 +28,6 @@ FUSED_QOS = qos_profile_sensor_data
 DIAGNOSTICS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
 DIAGNOSTICS_PERIOD = 1.0  # [s]
 WARN_THROTTLE = 5.0  # [s]
-
-
-class ConfigError(ValueError):
-    """A bad parameter: the node stops at start with one line on stderr."""
 
 
 def declare(node: Node, name: str, default: Any, description: str) -> Any:
@@ -140,32 +134,3 @@ def diagnostics_msg(node: Node, level: bytes, message: str, values: dict[str, An
 def percentile_ms(samples: list[float], q: float) -> float:
     """Return the q-th percentile of recent timings [ms] (nan if none)."""
     return float(np.percentile(samples, q)) if samples else float('nan')
-
-
-def run(name: str, factory: Callable[[], Node], args: list[str] | None = None) -> None:
-    """Spin a node; bad arguments/parameters exit non-zero with one line on stderr."""
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:  # noqa: BLE001 - rcl reports bad arguments / params files this way
-        print(f'{name}: bad arguments or parameter file: {str(exc).splitlines()[0] if str(exc) else exc!r}',
-              file=sys.stderr)
-        sys.exit(2)
-    node = None
-    code = 0
-    try:
-        node = factory()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as exc:  # noqa: BLE001 - ConfigError and parameter type errors at start
-        if node is not None:
-            raise
-        print(f'{name}: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    if code:
-        sys.exit(code)

@@ -4,14 +4,11 @@ Reliable + transient-local depth 1: late subscribers get the map without a repub
 """
 from __future__ import annotations
 
-import sys
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from formation_control.node_runtime import ConfigError, run_node
 from formation_msgs.msg import StochasticMap as StochasticMapMsg
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -26,7 +23,7 @@ DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 DIAGNOSTICS_PERIOD = 1.0  # [s]
 
 
-class StartupError(RuntimeError):
+class StartupError(ConfigError):
     """A bad parameter or file: the node prints one line and exits non-zero."""
 
 
@@ -74,24 +71,8 @@ class MapServer(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the map server until shutdown; exit 2 with one line on a bad parameter or file."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = MapServer()
-        rclpy.spin(node)
-    except (StartupError, ParameterException) as exc:
-        print(f'map_server: {" ".join(str(exc).split())}', file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
-    sys.exit(code)
+    """Run the map_server node until shutdown; a bad parameter or file exits 2 with one line on stderr."""
+    run_node('map_server', MapServer, args)
 
 
 if __name__ == '__main__':

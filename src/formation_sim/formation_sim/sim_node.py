@@ -16,20 +16,17 @@ from __future__ import annotations
 
 import array
 import math
-import sys
 import time
 
 import numpy as np
-import rclpy
 from rclpy.time import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from formation_control.node_runtime import ConfigError, run_node
 from formation_msgs.srv import SetDoor
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -66,7 +63,7 @@ LASER_DEFAULTS = {
 }
 
 
-class StartupError(RuntimeError):
+class StartupError(ConfigError):
     """A bad parameter or world file: the node prints one line and exits non-zero."""
 
 
@@ -344,24 +341,8 @@ def _fill_pose(msg: Odometry, pose: np.ndarray) -> None:
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the simulator until shutdown; exit 2 with one line on a bad parameter or world file."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (StartupError, ParameterException) as exc:
-        print(f'sim: {" ".join(str(exc).split())}', file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
-    sys.exit(code)
+    """Run the sim node until shutdown; a bad parameter or file exits 2 with one line on stderr."""
+    run_node('sim', SimNode, args)
 
 
 if __name__ == '__main__':
