@@ -4,7 +4,8 @@ SHELL := /bin/bash
 .SHELLFLAGS := -eo pipefail -c
 VENV_STAMP := .venv/.requirements.stamp
 BUILD_STAMP := install/.formation_build.stamp
-SOURCES := $(shell find src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null) colcon.meta
+# Every file under src/ that git would track (caches such as .hypothesis/ are ignored).
+SOURCES := $(wildcard $(shell git ls-files --cached --others --exclude-standard src 2>/dev/null || find src -type f)) colcon.meta
 SCENARIO ?= door_opens
 ROBOTS ?= 3
 ENV := source ./env.sh &&
