@@ -228,3 +228,31 @@ def test_substitutions(monkeypatch):
 def ament_share_prefix(package: str) -> str:
     from ros2cli_lite import ament
     return ament.package_prefix(package)
+
+
+@pytest.mark.parametrize('code', [0, 4])
+def test_on_exit_shutdown_ends_the_launch_with_that_exit_code(spawn, tmp_path, code):
+    """`on_exit: shutdown` (launch frontend): the process ending shuts down the rest; the launcher's
+    exit code follows that process (ros2cli_lite; real launch returns 0 after a Shutdown)."""
+    launch_file = tmp_path / 'mission_like.launch.yaml'
+    launch_file.write_text(yaml.safe_dump({'launch': [
+        {'executable': {'cmd': 'python3 -c "import time; print(\'long\', flush=True); time.sleep(60)"',
+                        'name': 'long_runner', 'output': 'screen'}},
+        {'executable': {'cmd': f'python3 -c "import time, sys; time.sleep(1.5); sys.exit({code})"',
+                        'name': 'monitor', 'output': 'screen', 'on_exit': 'shutdown'}},
+    ]}))
+    launcher = spawn([ROS2, 'launch', str(launch_file)], name='launch')
+    start = time.monotonic()
+    assert launcher.wait(timeout=30) == code
+    assert time.monotonic() - start < 20  # long_runner (60 s) was stopped, not waited for
+    log = launcher.log_path.read_text()
+    assert f'process[monitor-1] exited with code {code} (on_exit: shutdown), shutting down' in log, log
+    assert "sending signal 'SIGINT' to process[long_runner-1]" in log
+    assert not any(pid_alive(pid) for pid in child_pids(launcher.log_path).values())
+
+
+def test_on_exit_other_than_shutdown_is_a_one_line_error(tmp_path):
+    launch_file = tmp_path / 'bad_on_exit.launch.yaml'
+    launch_file.write_text("launch:\n- executable: {cmd: 'true', on_exit: restart}\n")
+    with pytest.raises(CliError, match="Invalid on_exit 'restart' for 'true': expected shutdown"):
+        launch_yaml.build(str(launch_file), {})

@@ -36,7 +36,8 @@ def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_paths
     for i, (robot, traj) in enumerate(trajectories.items()):
         traj = np.asarray(traj).reshape(-1, 2)
         if len(traj):
-            ax.plot(traj[:, 0], traj[:, 1], color=ROBOT_COLOURS[i % len(ROBOT_COLOURS)], lw=1.2, label=robot)
+            ax.plot(traj[:, 0], traj[:, 1], color=ROBOT_COLOURS[i % len(ROBOT_COLOURS)], lw=2.0 if i == 0 else 1.2,
+                    label=robot + (' (leader)' if i == 0 else ''), zorder=4 if i == 0 else 3)
     for path in local_paths[:: max(1, len(local_paths) // 20)]:
         if len(path):
             ax.plot(path[:, 0], path[:, 1], color='tab:red', lw=0.6, alpha=0.5)

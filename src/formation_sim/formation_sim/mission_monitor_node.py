@@ -21,6 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from formation_msgs.msg import FormationState, MissionStatus
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -126,7 +127,8 @@ class MissionMonitor(Node):
         self.create_timer(0.5, self.on_tick)
 
     def _declare(self, name: str, default, description: str) -> None:
-        self.declare_parameter(name, default, ParameterDescriptor(description=description))
+        # dynamic typing: a launch argument '150' arrives as an integer where 150.0 is meant
+        self.declare_parameter(name, default, ParameterDescriptor(description=description, dynamic_typing=True))
 
     def now_s(self) -> float:
         """Return the current ROS time [s] (sim time under use_sim_time)."""
@@ -359,6 +361,14 @@ class MissionMonitor(Node):
                                 'what': 'wall time from the leader scan reaching the monitor to the local risk map '
                                         'of that scan stamp (extraction, gather, MD-EKF, fusion, local map, plan, DDS)'},
             'md_ekf_stage_ms': stage, 'local_planner_cycle_ms': self.local_cycle,
+            # compute only (no extraction, no DDS): md_ekf's whole update plus the local planner's cycle
+            'leader_compute_ms': {
+                'median': (stage['total']['median'] + self.local_cycle['median'])
+                if 'total' in stage and self.local_cycle['median'] is not None else None,
+                'p99': (stage['total']['p99'] + self.local_cycle['p99'])
+                if 'total' in stage and self.local_cycle['p99'] is not None else None,
+                'what': 'md_ekf time_total_ms (1 Hz samples) + local_planner cycle_ms, median + median and '
+                        'p99 + p99 (an upper bound of the p99 of the sum)'},
             'messages_dropped': int(dropped + self.diag_dropped),
             'state_samples': len(self.samples), 'states_received': self.states_received,
             'max_waypoint_jump': self.max_waypoint_jump, 'shortcut_points': self.shortcut_points,
@@ -396,7 +406,7 @@ def main(args: list[str] | None = None) -> None:
         if node is not None:
             node.outcome = node.outcome or 'interrupted'
             node.write_results()
-    except (ValueError, OSError) as exc:
+    except (ValueError, TypeError, OSError, ParameterException) as exc:
         print(f'mission_monitor: {str(exc).splitlines()[0]}', file=sys.stderr)
         code = 2
     finally:

@@ -7,6 +7,7 @@ launch:
 - arg: {name: seed, default: '0', description: seed of the simulated noise}
 - arg: {name: real_time_factor, default: '1.0', description: sim seconds per wall second}
 - arg: {name: lockstep, default: 'false', description: sim waits for every robot's cmd_vel after each scan}
+- arg: {name: spacing, default: '0.0', description: "spawn spacing [m]; 0 = the world's spawn.spacing"}
 - node:
     pkg: formation_sim
     exec: sim
@@ -19,6 +20,7 @@ launch:
     - {name: seed, value: $(var seed)}
     - {name: real_time_factor, value: $(var real_time_factor)}
     - {name: lockstep, value: $(var lockstep)}
+    - {name: spacing, value: $(var spacing)}
     - {name: use_sim_time, value: true}
 - node:
     pkg: formation_sim
