@@ -14,8 +14,9 @@ are computed from that recording (ground truth), never from what the controllers
   within RECOVERY_DISTANCE of leader travel after each passage.
 - test_person_crossing: world control_person_crossing (a person crosses the path
   out of a side corridor): the shape error rises while the person is near, then
-  recovers within PERSON_RECOVERY_DISTANCE; no collision. SKIPPED (known failure of
-  the follower, see KNOWN_PERSON_FAILURE): it does not pass reliably yet.
+  recovers within PERSON_RECOVERY_DISTANCE; no collision (walls, robots, person).
+  SKIPPED unless FORMATION_RUN_KNOWN_FAILURES=1 (see KNOWN_PERSON_FAILURE): no collision any more, but
+  it does not pass reliably.
 - Both: before the first state (missing) and after the bridge stops publishing it
   (stale, sim clock) every controller commands exactly zero and the robots stand.
   The follower's stale / NaN / foreign-id / clamp cases are node tests in
@@ -33,6 +34,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import pathlib
 import sys
 import time
@@ -71,16 +73,16 @@ RECOVERED_ERROR = 0.2    # shape error (RMS follower distance from its slot) cou
 RECOVERY_DISTANCE = 6.0  # [m]
 # After a person: measured 2.9-4.5 m of leader travel after the person was last near (passing runs).
 PERSON_RECOVERY_DISTANCE = 8.0  # [m]
-# Person runs (this world, shipped config): 1 of 5 passed (peak shape error 2.2 m, min
-# person gap 0.11 m, recovery 4.2 m); in the other 4 robot2 collided with the person at
-# (13.4-13.5, 0.5-0.9), t = 37-39 s. In the two examined, it had turned away from the
-# standing person (people yield to robots ahead of them), turned back towards its slot and,
-# by the projection v = u.h, reversed at 0.30 m/s (heading 143-179 deg, away from the
-# person) into the person behind it, where its 180 deg SICK (the only scan it uses) sees
-# nothing. With v_reverse_max 0.1 m/s: 4 of 5 passed, the fifth again
-# reversed (0.1 m/s, 7 s of turning within 0.1-0.2 m of the person) into it.
-KNOWN_PERSON_FAILURE = ('known failure (formation_control follower): reverses blind (180 deg SICK) into a '
-                       'standing person behind it in 4 of 5 runs; enable when fixed')
+# Person runs with reverse (v_reverse_max 0.3): 1 of 5 passed; in the others robot2 collided with the standing
+# person (people yield to robots ahead of them): it had turned away, turned back towards its slot and, by
+# v = u.h, reversed at 0.30 m/s into the person behind it, where its 180 deg SICK sees nothing. Now the nodes
+# never reverse (v_reverse_max 0, the guard refuses blind reverse; formation_control README): 0 collisions
+# in every run since. Shipped config: 7 of 8 passed (peak shape error 1.95-2.27 m, min person gap 0.16-0.45 m,
+# recovery 2.6-4.8 m of leader travel, leader at the goal at t = 65-81 s); the 8th (machine load ~30): robot2
+# stood within 0.5 m ahead of the paused person, each waited for the other until the wall timeout.
+KNOWN_PERSON_FAILURE = ('known failure (formation_control): a follower and the person, who pauses for a robot '
+                        'ahead of it, can wait for each other (deadlock, 1 of 8 runs); set '
+                        'FORMATION_RUN_KNOWN_FAILURES=1 to run it')
 PERSON_NEAR_GAP = 1.2    # person "near" a robot: disc gap below the followers' moving_influence [m]
 DEFORMED_ERROR = 0.5     # peak shape error that counts as "the formation gave way" [m]
 CRUISE_ERROR = 0.2       # shape error before the person arrives (undisturbed formation) [m]
@@ -327,7 +329,7 @@ def test_corridor_and_door(spawn, tmp_path):
     print('\n'.join(report))
 
 
-@pytest.mark.skip(reason=KNOWN_PERSON_FAILURE)
+@pytest.mark.skipif(os.environ.get('FORMATION_RUN_KNOWN_FAILURES') != '1', reason=KNOWN_PERSON_FAILURE)
 def test_person_crossing(spawn, tmp_path):
     world = load_world(WORLDS / 'control_person_crossing.yaml')
     goal = tuple(world.goal)

@@ -18,15 +18,20 @@ results="${RESULTS_DIR:-results}"
 # the 250 ms scan period; the sim never runs ahead of the factor it is given. REAL_TIME_FACTOR overrides.
 rtf_default=1.0
 rtf="${REAL_TIME_FACTOR:-$rtf_default}"
+# Lockstep (default on): after each SICK scan the sim holds /clock until the local planner has
+# answered that scan (sim lockstep_barrier /planning/local_status), so the outcome does not depend
+# on how loaded this shared 2-core machine is; the pipeline's wall latency is still measured
+# (leader_cycle_ms). LOCKSTEP=0 runs free in real time x REAL_TIME_FACTOR instead.
+lockstep=$([[ "${LOCKSTEP:-1}" == 0 ]] && echo false || echo true)
 wall_timeout="${DEMO_WALL_TIMEOUT:-270}"
 summary="$results/$scenario/summary.json"
 mkdir -p "$results/$scenario"
-rm -f "$summary"
+rm -f "$summary" "$results/$scenario/md_ekf_checkpoint.npz"  # a checkpoint of an earlier run is not a restart
 log="$results/$scenario/launch.log"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 60 + ($$ % 40) ))}"
-echo "[demo] scenario=$scenario robots=$robots real_time_factor=$rtf results=$results/$scenario (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, log $log)"
+echo "[demo] scenario=$scenario robots=$robots real_time_factor=$rtf lockstep=$lockstep results=$results/$scenario (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, log $log)"
 args=(formation_sim mission.launch.yaml "scenario:=$scenario" "robots:=$robots" "real_time_factor:=$rtf"
-      "results_dir:=$results" "wall_timeout:=$wall_timeout" "$@")
+      "lockstep:=$lockstep" "results_dir:=$results" "wall_timeout:=$wall_timeout" "$@")
 # The monitor ends the mission (goal, collision, time-out); the launch ends with it (on_exit: shutdown).
 # `timeout` is the last resort if something hangs: the monitor's wall_timeout comes first.
 if [[ "${VERBOSE:-0}" == 1 ]]; then

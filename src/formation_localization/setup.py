@@ -28,6 +28,7 @@ setup(
             'md_ekf = formation_localization.md_ekf_node:main',
             'consistency = formation_localization.consistency:main',
             'benchmark_update = formation_localization.benchmark_update:main',
+            'replay = formation_localization.replay:main',
         ],
     },
 )

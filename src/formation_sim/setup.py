@@ -18,6 +18,7 @@ setup(
         ('share/' + package_name + '/config/formations', glob('config/formations/*.yaml')),
         ('share/' + package_name + '/worlds', glob('worlds/*.yaml')),
         ('share/' + package_name + '/maps', glob('maps/*.npz')),
+        ('share/' + package_name + '/security', glob('security/*.xml')),  # SROS2 policy (README)
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -34,6 +35,7 @@ setup(
             'benchmark_scan = formation_sim.benchmark_scan:main',
             'mission_monitor = formation_sim.mission_monitor_node:main',
             'recorder = formation_sim.recorder_node:main',
+            'live_view = formation_sim.live_view_node:main',
         ],
     },
 )

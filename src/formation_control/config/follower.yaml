@@ -26,11 +26,16 @@
     f_repulsion_max: 3.0      # cap of the repulsion [N]
     k_moving: 0.8             # moving-obstacle repulsion gain [N m]
     moving_influence: 1.2     # moving-obstacle influence clearance [m]
+    moving_memory: 0.0        # a point seen moving keeps its place flagged this long [s]; 0 = off (8 s flagged
+                              # walls after timing errors in formation_sim: followers spun, see README)
+    moving_memory_radius: 0.3 # radius of a remembered moving point [m]
     robot_radius: 0.4         # footprint disc [m]: half diagonal of the Pioneer 3-AT 0.626 x 0.505 m body
+    k_robot_repulsion: 1.5    # teammate repulsion gain [N m]
+    robot_influence: 0.8      # teammate disc gap beyond which no repulsion [m]: reaches 2 x 0.4 + 0.8 = 1.6 m
     k_heading: 1.0            # heading gain [1/s] (2.0 weaved in formation_sim: loop delay)
     # Pioneer 3-AT limits (FACTS.md, operations manual, unverified)
     v_max: 0.7                # [m/s]
-    v_reverse_max: 0.3        # [m/s]
+    v_reverse_max: 0.0        # [m/s] 0: never reverse: the SICK sees the front 180 deg only (the guard refuses too)
     omega_max: 2.443          # 140 deg/s [rad/s]
     a_max: 0.5                # [m/s^2]
     alpha_max: 1.75           # 100 deg/s^2, ARIA default rotational acceleration [rad/s^2]

@@ -31,10 +31,12 @@
     f_repulsion_max: 3.0
     k_moving: 0.8
     moving_influence: 1.2
+    moving_memory: 0.0          # a point seen moving keeps its place flagged this long [s]; 0 = off (README)
+    moving_memory_radius: 0.3   # radius of a remembered moving point [m]
     robot_radius: 0.4           # footprint disc [m] (= the sim's collision disc)
     k_heading: 1.0              # heading gain [1/s]
     v_max: 0.7                  # Pioneer 3-AT [m/s] (FACTS.md)
-    v_reverse_max: 0.3          # [m/s]
+    v_reverse_max: 0.0          # [m/s] 0: never reverse: the SICK sees the front 180 deg only (the guard refuses too)
     omega_max: 2.443            # 140 deg/s [rad/s]
     a_max: 0.5                  # [m/s^2]
     alpha_max: 1.75             # [rad/s^2]

@@ -19,15 +19,18 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
-from formation_control.core.safety import GuardState, guard_command, scan_to_points
-from formation_control.core.spring_damper import (Formation, cap_norm, column_offsets, follower_step,
-                                                  moving_points)
+from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command, scan_geometry_ok,
+                                           scan_to_points, teammate_sigma)
+from formation_control.core.spring_damper import (Formation, MovingMemory, cap_norm, column_offsets,
+                                                  follower_step, moving_points)
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, SCAN_QOS,
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
                                           declare_controller_params, diagnostic_array, run,
                                           stamp_seconds, twist)
 
+TEAMMATE_LOOKAHEAD = 0.6  # the guard also sees each teammate where its velocity takes it in this time [s]
+POSE_HISTORY = 100  # own poses of recent states, to pose a scan at its stamp [1]
 SCAN_HISTORY = 20  # scans kept for moving-obstacle differencing [1]
 VELOCITY_FILTER = 0.5  # weight of the newest finite-difference velocity [1]
 MAX_ESTIMATED_SPEED = 1.5  # bound of a finite-difference robot speed [m/s] (2x the Pioneer limit)
@@ -59,6 +62,7 @@ class FollowerNode(Node):
             if not (np.isfinite(value) and value > 0.0):
                 raise ConfigError(f'parameter {name} must be > 0, got {value}')
         self._params, self._guard = declare_controller_params(self)
+        self._memory = MovingMemory(self._params.moving_memory, self._params.moving_memory_radius)
         self._dt = 1.0 / self._rate
 
         self._state = None            # CheckedState of the last valid state
@@ -67,6 +71,7 @@ class FollowerNode(Node):
         self._reject_reason = 'missing'
         self._velocities = None       # (m,2) finite-difference velocities [m/s]
         self._leader_omega = 0.0
+        self._pose_hist: deque = deque(maxlen=POSE_HISTORY)  # (state stamp, own pose (3,))
         self._scans: deque = deque(maxlen=SCAN_HISTORY)  # (stamp, own pose or None, points (k,2))
         self._scan_rx = -np.inf
         self._cmd = np.zeros(2)
@@ -77,7 +82,7 @@ class FollowerNode(Node):
             'states_received', 'states_accepted', 'rejected_malformed', 'rejected_nonfinite',
             'rejected_covariance_not_spd', 'rejected_missing_robot_id', 'stopped_missing', 'stopped_stale',
             'stopped_rejected', 'stopped_scan', 'commands', 'clamped', 'guard_slow', 'guard_stop',
-            'scans_received', 'stale_events')}
+            'scans_received', 'scans_rejected', 'stale_events')}
         self._stop_reason = 'missing'
         self._was_stopped = True
 
@@ -124,16 +129,29 @@ class FollowerNode(Node):
         self._state_stamp = stamp
         self._state_rx = self._now()
         self._counters['states_accepted'] += 1
+        own = checked.poses[checked.robot_ids.index(self._robot_id)]
+        if self._pose_hist and self._pose_hist[-1][0] > self._state_stamp:
+            self._pose_hist.clear()  # the clock went back (sim restart): start again
+        if not self._pose_hist or self._pose_hist[-1][0] < self._state_stamp:
+            self._pose_hist.append((self._state_stamp, own.copy()))
 
     def _on_scan(self, msg: LaserScan) -> None:
         """Keep the scan as points in base_link, with this robot's pose at the time."""
         self._counters['scans_received'] += 1
+        if not scan_geometry_ok(msg.angle_min, msg.angle_increment, msg.range_min, msg.range_max):
+            self._counters['scans_rejected'] += 1
+            self.get_logger().warn('scan rejected (non-finite or implausible angles/ranges)',
+                                   throttle_duration_sec=WARN_THROTTLE)
+            return
         pts = scan_to_points(np.asarray(msg.ranges), msg.angle_min, msg.angle_increment,
                              msg.range_min, msg.range_max)
         pts[:, 0] += self._laser_x
         own = None
         if self._state is not None:
-            own = self._state.poses[self._state.robot_ids.index(self._robot_id)].copy()
+            index = self._state.robot_ids.index(self._robot_id)
+            own = self._state.poses[index].copy()
+            # Teammates leave the scan now (their returns would be differenced as moving points later).
+            pts = self._without_teammates(pts, self._state.poses, index)
         self._scans.append((stamp_seconds(msg.header.stamp), own, pts))
         self._scan_rx = self._now()
 
@@ -170,13 +188,28 @@ class FollowerNode(Node):
             self._shape = Formation.regular(n, self._spacing)
             self._column = column_offsets(n, self._spacing)
             self._shape_n = n
-        stamp, _, points = self._scans[-1]
-        points = self._without_teammates(points, state.poses, index)
+        stamp, pose_then, points = self._scans[-1]
+        pose_then = self._pose_at(stamp, pose_then)
+        # The scan is up to a SICK period old: carry it into the current pose (guard and forces use it now).
+        points = self._without_teammates(carry_points(points, pose_then, state.poses[index]), state.poses, index)
+        # The guard sees the scan (teammate returns dropped) plus the teammates' full discs from the state.
+        # Each teammate also where it will be in TEAMMATE_LOOKAHEAD s (the guard of one robot alone, for a
+        # static obstacle, let two followers driving at each other collide in formation_sim).
+        others = np.delete(state.poses, index, axis=0)
+        ahead = others.copy()
+        ahead[:, :2] += TEAMMATE_LOOKAHEAD * np.delete(self._velocities, index, axis=0)
+        mates = se2.relative(state.poses[index], np.concatenate([others, ahead]))[:, :2]
+        mate_radius = self._params.robot_radius + np.tile(teammate_sigma(state.covariance, state.relative, index), 2)
+        guard_points = np.concatenate([points, disc_outline(mates, mate_radius)])
         moving = self._moving_mask(points, stamp, state.poses[index])
+        pts3 = np.zeros((points.shape[0], 3))
+        pts3[:, :2] = points
+        moving = self._memory.update(now, se2.compose(state.poses[index], pts3)[:, :2], moving,
+                                     np.hypot(points[:, 0], points[:, 1]))
         v, w, clamped, self._u, self._blend = follower_step(
             index, state.poses, self._velocities, self._leader_omega, self._shape, self._column, points,
             self._cmd, self._u, self._blend, self._dt, self._params, moving)
-        v, w, guard_state, _ = guard_command(v, w, points, self._guard)
+        v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard)
         # Last line of defence: whatever the controller returned, never publish beyond the limits.
         v_safe = float(np.clip(v, -self._params.v_reverse_max, self._params.v_max))
         w_safe = float(np.clip(w, -self._params.omega_max, self._params.omega_max))
@@ -201,9 +234,14 @@ class FollowerNode(Node):
         near = np.any(d2 < (self._params.robot_radius + self._robot_margin) ** 2, axis=1)
         return points[~near]
 
+    def _pose_at(self, stamp: float, fallback: np.ndarray | None) -> np.ndarray | None:
+        """Return this robot's pose at a scan's stamp from the recent states (fallback if none)."""
+        return se2.pose_from_history(self._pose_hist, stamp, fallback)
+
     def _moving_mask(self, points: np.ndarray, stamp: float, pose_now: np.ndarray) -> np.ndarray | None:
         """Flag points that moved since the scan about moving_lag earlier (None if no such scan)."""
         for old_stamp, old_pose, old_points in reversed(self._scans):
+            old_pose = self._pose_at(old_stamp, old_pose)
             if stamp - old_stamp >= self._moving_lag and old_pose is not None:
                 increment = se2.relative(old_pose, pose_now)
                 return moving_points(points, old_points, increment, stamp - old_stamp, self._params)

@@ -23,14 +23,17 @@ from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
 from formation_control.core.leader_strategy import LeaderParams, carrot_point, leader_step
-from formation_control.core.safety import GuardState, guard_command, scan_to_points
-from formation_control.core.spring_damper import Formation, admissible_shape_error, column_offsets, moving_points
+from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command, scan_geometry_ok,
+                                           scan_to_points, teammate_sigma)
+from formation_control.core.spring_damper import (Formation, MovingMemory, admissible_shape_error, column_offsets,
+                                                  moving_points)
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, SCAN_QOS,
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
                                           declare_controller_params, diagnostic_array, run,
                                           stamp_seconds, twist)
 
+POSE_HISTORY = 100  # own poses of recent states, to pose a scan at its stamp [1]
 SCAN_HISTORY = 20  # scans kept for moving-obstacle differencing [1]
 
 
@@ -82,12 +85,14 @@ class LeaderNode(Node):
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
         self._params, self._guard = declare_controller_params(self)
+        self._memory = MovingMemory(self._params.moving_memory, self._params.moving_memory_radius)
         self._dt = 1.0 / self._rate
 
         self._path = None
         self._state = None
         self._state_rx = self._state_stamp = -np.inf
         self._reject_reason = 'missing'
+        self._pose_hist: deque = deque(maxlen=POSE_HISTORY)  # (state stamp, own pose (3,))
         self._scans: deque = deque(maxlen=SCAN_HISTORY)
         self._scan_rx = -np.inf
         self._cmd = np.zeros(2)
@@ -101,7 +106,7 @@ class LeaderNode(Node):
             'paths_received', 'paths_rejected', 'states_received', 'states_accepted', 'rejected_malformed',
             'rejected_nonfinite', 'rejected_covariance_not_spd', 'rejected_missing_robot_id', 'stopped_missing',
             'stopped_stale', 'stopped_rejected', 'stopped_scan', 'stopped_no_path', 'commands', 'clamped',
-            'guard_slow', 'guard_stop', 'goals_reached')}
+            'guard_slow', 'guard_stop', 'goals_reached', 'scans_rejected')}
 
         self._cmd_pub = self.create_publisher(Twist, cmd_topic or f'/{self._robot_id}/cmd_vel', COMMAND_QOS)
         self._status_pub = self.create_publisher(MissionStatus, status_topic, STATE_QOS)
@@ -153,9 +158,19 @@ class LeaderNode(Node):
         self._state_stamp = stamp_seconds(msg.header.stamp)
         self._state_rx = self._now()
         self._counters['states_accepted'] += 1
+        own = checked.poses[0]
+        if self._pose_hist and self._pose_hist[-1][0] > self._state_stamp:
+            self._pose_hist.clear()  # the clock went back (sim restart): start again
+        if not self._pose_hist or self._pose_hist[-1][0] < self._state_stamp:
+            self._pose_hist.append((self._state_stamp, own.copy()))
 
     def _on_scan(self, msg: LaserScan) -> None:
         """Keep the scan as points in base_link with the leader pose at the time."""
+        if not scan_geometry_ok(msg.angle_min, msg.angle_increment, msg.range_min, msg.range_max):
+            self._counters['scans_rejected'] += 1
+            self.get_logger().warn('scan rejected (non-finite or implausible angles/ranges)',
+                                   throttle_duration_sec=WARN_THROTTLE)
+            return
         pts = scan_to_points(np.asarray(msg.ranges), msg.angle_min, msg.angle_increment,
                              msg.range_min, msg.range_max)
         pts[:, 0] += self._laser_x
@@ -201,13 +216,24 @@ class LeaderNode(Node):
             self._column = column_offsets(n, self._spacing)
             self._shape_n = n
         self._shape_err = admissible_shape_error(state.relative[:, :2], self._shape, self._column)
-        stamp, _, points = self._scans[-1]
+        stamp, pose_then, points = self._scans[-1]
+        pose_then = self._pose_at(stamp, pose_then)
+        # The scan is up to a SICK period old: carry it into the current pose (guard and forces use it now).
+        points = carry_points(points, pose_then, state.poses[0])
+        # The guard sees everything: the whole scan plus the followers' discs from the state.
+        mates = se2.relative(state.poses[0], state.poses[1:])[:, :2]
+        mate_radius = self._params.robot_radius + teammate_sigma(state.covariance, state.relative, 0)
+        guard_points = np.concatenate([points, disc_outline(mates, mate_radius)])
         points = self._without_teammates(points, state.poses)
         moving = self._moving_mask(points, stamp, state.poses[0])
+        pts3 = np.zeros((points.shape[0], 3))
+        pts3[:, :2] = points
+        moving = self._memory.update(now, se2.compose(state.poses[0], pts3)[:, :2], moving,
+                                     np.hypot(points[:, 0], points[:, 1]))
         v, w, reached, clamped, self._u = leader_step(self._path, state.poses[0], self._shape_err, points,
                                                       self._cmd, self._u, self._dt, self._leader,
                                                       self._params, moving)
-        v, w, guard_state, _ = guard_command(v, w, points, self._guard)
+        v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard)
         v_safe = float(np.clip(v, -self._params.v_reverse_max, self._params.v_max))
         w_safe = float(np.clip(w, -self._params.omega_max, self._params.omega_max))
         clamped = clamped or v_safe != v or w_safe != w
@@ -244,8 +270,13 @@ class LeaderNode(Node):
         d2 = np.sum((points[:, None, :] - rel[None, :, :]) ** 2, axis=2)
         return points[~np.any(d2 < (self._params.robot_radius + 0.15) ** 2, axis=1)]
 
+    def _pose_at(self, stamp: float, fallback: np.ndarray | None) -> np.ndarray | None:
+        """Return this robot's pose at a scan's stamp from the recent states (fallback if none)."""
+        return se2.pose_from_history(self._pose_hist, stamp, fallback)
+
     def _moving_mask(self, points: np.ndarray, stamp: float, pose_now: np.ndarray) -> np.ndarray | None:
         for old_stamp, old_pose, old_points in reversed(self._scans):
+            old_pose = self._pose_at(old_stamp, old_pose)
             if stamp - old_stamp >= self._moving_lag and old_pose is not None:
                 return moving_points(points, old_points, se2.relative(old_pose, pose_now),
                                      stamp - old_stamp, self._params)

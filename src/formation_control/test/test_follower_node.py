@@ -163,16 +163,16 @@ def test_state_without_this_robot_gives_zero_command(harness):
     assert int(values['rejected_missing_robot_id']) >= 5
 
 
-def test_far_slot_commands_are_clamped_never_beyond_limits(harness):
+def test_far_slot_behind_commands_stay_in_limits_and_never_reverse(harness):
     _wait_until_running(harness)
     harness['cmds'].clear()
     # Leader standing, and the state says this follower is 12 m ahead of its slot: a huge pull
-    # backwards, so a hard turn (the heading error is near pi): the yaw rate must be clamped.
+    # backwards (the heading error is near pi). Within the limits, never reversing (its rear is
+    # unseen), and turning round only slowly (omega_behind 0.3 rad/s) once the previous motion is braked.
     _drive(harness, 4.0, follower_offset=(12.0, 1.0), leader_speed=0.0)
     cmds = np.array(harness['cmds'])
     assert cmds.shape[0] >= 40
-    assert np.all(cmds[:, 1] <= V_MAX + 1e-9) and np.all(cmds[:, 1] >= -0.3 - 1e-9)
+    assert np.all(cmds[:, 1] <= V_MAX + 1e-9) and np.all(cmds[:, 1] >= 0.0)
     assert np.all(np.abs(cmds[:, 2]) <= W_MAX + 1e-9)
-    assert np.max(np.abs(cmds[:, 2])) > 0.5 * W_MAX  # it really tried to turn hard
-    _, values = _last_status(harness)
-    assert int(values['clamped']) >= 1
+    late = cmds[cmds[:, 0] > cmds[-1, 0] - 1.5]
+    assert np.all(late[:, 1] == 0.0) and np.all(np.abs(late[:, 2]) <= 0.3 + 1e-9) and np.any(late[:, 2] != 0.0)

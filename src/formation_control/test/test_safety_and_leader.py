@@ -13,7 +13,8 @@ L = ls.LeaderParams()
 def test_guard_stops_slows_and_ignores_what_is_not_in_the_way():
     stop_at = np.array([[G.robot_radius + 0.05, 0.0]])
     v, w, state, clearance = safety.guard_command(0.5, 0.3, stop_at, G)
-    assert v == 0.0 and w == 0.3 and state == safety.GuardState.STOP and np.isclose(clearance, 0.05)
+    assert v == 0.0 and w == 0.3 and state == safety.GuardState.STOP
+    assert abs(clearance - 0.05) <= G.arc_step + 1e-9  # the arc is sampled every arc_step
     mid = G.robot_radius + 0.5 * (G.d_stop + G.d_slow)
     v, _, state, _ = safety.guard_command(0.5, 0.0, np.array([[mid, 0.1]]), G)
     assert state == safety.GuardState.SLOW and 0.0 < v < 0.5
@@ -21,9 +22,38 @@ def test_guard_stops_slows_and_ignores_what_is_not_in_the_way():
     for pts in (np.array([[0.2, 0.6], [0.5, -0.6]]), np.array([[-0.4, 0.0]])):
         v, _, state, _ = safety.guard_command(0.5, 0.0, pts, G)
         assert v == 0.5 and state == safety.GuardState.CLEAR
-    # Reversing looks behind.
-    v, _, state, _ = safety.guard_command(-0.2, 0.0, np.array([[-0.4, 0.0]]), G)
+    # Reversing looks behind (with a rear view); without one (the SICK: 180 deg front) it is refused.
+    rear = safety.GuardParams(rear_visible=True)
+    v, _, state, _ = safety.guard_command(-0.2, 0.0, np.array([[-0.4, 0.0]]), rear)
     assert v == 0.0 and state == safety.GuardState.STOP
+    v, _, state, _ = safety.guard_command(-0.2, 0.0, np.array([[-3.0, 0.0]]), rear)
+    assert v == -0.2 and state == safety.GuardState.CLEAR
+    v, w, state, _ = safety.guard_command(-0.2, 0.4, np.zeros((0, 2)), G)
+    assert v == 0.0 and w == 0.4 and state == safety.GuardState.STOP
+
+
+def test_guard_slows_and_stops_a_turn_that_swings_into_a_wall():
+    # Wall beside, outside the straight band: straight on is clear, a tight left turn reaches it.
+    def wall(y):
+        return np.stack([np.linspace(-1.0, 1.5, 251), np.full(251, y)], axis=1)
+    v, _, state, _ = safety.guard_command(0.2, 0.0, wall(0.5), G)
+    assert v == 0.2 and state == safety.GuardState.CLEAR
+    assert safety.arc_clearance(wall(0.5), 0.2, 0.0, G) == np.inf
+    # Turning radius 0.1 m: the centre's lateral offset reaches 0.1 m after ~0.16 m of arc (slow) ...
+    v, w, state, clearance = safety.guard_command(0.2, 2.0, wall(0.5), G)
+    assert 0.0 < v < 0.2 and w == 2.0 and state == safety.GuardState.SLOW and G.d_stop < clearance < G.arc_slow
+    # ... and 0.06 m after ~0.12 m (stop, the turn goes on).
+    v, w, state, _ = safety.guard_command(0.2, 2.0, wall(0.46), G)
+    assert v == 0.0 and w == 2.0 and state == safety.GuardState.STOP
+    # Turning away from it is free.
+    assert safety.guard_command(0.2, -2.0, wall(0.46), G)[2] == safety.GuardState.CLEAR
+
+
+def test_carry_points_expresses_an_old_scan_in_the_current_pose():
+    pts = np.array([[2.0, 0.0], [1.0, 1.0]])
+    now = safety.carry_points(pts, np.array([0.0, 0.0, 0.0]), np.array([0.5, 0.0, np.pi / 2]))
+    assert np.allclose(now, [[0.0, -1.5], [1.0, -0.5]])
+    assert safety.carry_points(pts, None, np.zeros(3)) is pts
 
 
 def test_guard_speed_is_monotone_in_clearance():
@@ -91,3 +121,58 @@ def test_leader_step_within_limits_and_stops_at_goal():
 def test_leader_params_validate():
     with pytest.raises(ValueError):
         ls.LeaderParams(stretch_start=2.0, stretch_stop=1.0).validate()
+
+
+def test_no_reverse_turns_round_only_slowly_for_a_pull_from_behind():
+    from formation_control.core.spring_damper import force_to_unicycle
+    sdp = SpringDamperParams(v_reverse_max=0.0)
+    # u behind the robot: no reverse, only a slow turn round (a brief pull from behind is waited out).
+    prev = np.zeros(2)
+    for _ in range(20):
+        v, w, _, u = force_to_unicycle(np.array([-1.0, 0.1]), np.zeros(3), np.array([-0.3, 0.05]), prev, 0.1, sdp)
+        prev = np.array([v, w])
+    assert v == 0.0 and 0.0 < w <= sdp.omega_behind + 1e-12 and u[0] < 0.0
+    # u ahead-left: drives and turns towards it as usual.
+    v, w, _, _ = force_to_unicycle(np.array([0.5, 0.5]), np.zeros(3), np.array([0.3, 0.3]), np.zeros(2), 0.1, sdp)
+    assert v > 0.0 and w > 0.0
+    # With reverse allowed (core simulation, full-circle scans) u behind still backs off.
+    v, _, _, _ = force_to_unicycle(np.array([-1.0, 0.0]), np.zeros(3), np.array([-0.3, 0.0]), np.zeros(2), 0.1,
+                                   SpringDamperParams())
+    assert v < 0.0
+
+
+def test_teammates_are_guarded_as_full_discs():
+    ring = safety.disc_outline(np.array([[1.0, 0.0]]), G.robot_radius)
+    assert ring.shape == (24, 2) and np.allclose(np.hypot(*(ring - [1.0, 0.0]).T), G.robot_radius)
+    # Teammate centre 1.0 m ahead: disc gap 0.2 m -> the guard slows (the laser would see it 0.28 m wide).
+    v, _, state, clearance = safety.guard_command(0.5, 0.0, ring, G)
+    assert state == safety.GuardState.SLOW and np.isclose(clearance, 0.2, atol=G.arc_step)
+
+
+def test_moving_memory_keeps_a_standing_person_flagged_then_forgets():
+    from formation_control.core.spring_damper import MovingMemory
+    mem = MovingMemory(duration=8.0, radius=0.3)
+    person = np.array([[2.0, 0.0], [2.1, 0.1]])
+    wall = np.array([[0.0, 3.0]])
+    pts = np.concatenate([person, wall])
+    assert mem.update(0.0, pts, np.array([True, True, False])).tolist() == [True, True, False]
+    # The person stopped (scan differencing sees nothing moving): still flagged, the wall is not.
+    assert mem.update(3.0, pts, np.zeros(3, bool)).tolist() == [True, True, False]
+    assert mem.update(9.0, pts, np.zeros(3, bool)).tolist() == [False, False, False]
+    assert mem.update(9.5, pts, None) is None
+
+
+def test_teammate_sigma_follows_the_relative_position_covariance():
+    """Leader-centric state of 3 robots: known 2-sigma radii of each teammate seen from each robot."""
+    from formation_control.core.safety import teammate_sigma
+    rel = np.array([[5.0, 5.0, 0.3], [-1.0, 0.0, 0.0], [-1.0, 1.0, 0.0]])
+    p = np.eye(9) * 1e-6
+    p[3:5, 3:5] = np.diag([0.04, 0.01])      # robot1 relative position: sigma 0.2 m (x)
+    p[6:8, 6:8] = np.diag([0.0009, 0.0009])  # robot2: 0.03 m
+    p[3:5, 6:8] = p[6:8, 3:5] = np.diag([0.0045, 0.0])  # correlated in x
+    s0 = teammate_sigma(p, rel, 0)           # the leader: mates' own blocks
+    assert s0 == pytest.approx([2 * 0.2, 2 * 0.03], rel=1e-3)
+    s1 = teammate_sigma(p, rel, 1)           # robot1: leader (its own block + heading lever 1 m x 1e-3)
+    var_x = 0.04 + 0.0009 - 2 * 0.0045
+    assert s1[0] == pytest.approx(2 * (0.2 + 1.0 * 1e-3), rel=1e-3)
+    assert s1[1] == pytest.approx(2 * (np.sqrt(max(var_x, 0.01 + 0.0009)) + 1.0 * 1e-3), rel=1e-3)

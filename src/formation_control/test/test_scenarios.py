@@ -27,10 +27,10 @@ def test_triangle_deforms_into_a_line_through_a_narrow_corridor():
 
 def test_formation_passes_a_door_one_robot_at_a_time():
     m = sc.run_door(width=1.0)
-    assert m['min_clearance'] > 0.03  # measured 0.065 m: a 0.8 m robot in a 1.0 m door
+    assert m['min_clearance'] > 0.03  # measured 0.056 m: a 0.8 m robot in a 1.0 m door
     assert m['min_robot_distance'] > 2 * ROBOT_RADIUS
     assert m['max_robots_in_door'] == 1
-    assert m['recovered'] and m['recovery_distance'] < 6.0  # measured 3.6 m
+    assert m['recovered'] and m['recovery_distance'] < 6.0  # measured 3.4 m
     assert m['reached']
 
 

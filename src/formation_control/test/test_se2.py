@@ -47,3 +47,13 @@ def test_jacobians_match_finite_differences():
         np.testing.assert_allclose(j1, numeric_jacobian(lambda v: se2.compose(v, b), a), atol=1e-6)
         np.testing.assert_allclose(j2, numeric_jacobian(lambda v: se2.compose(a, v), b), atol=1e-6)
         np.testing.assert_allclose(se2.jacobian_inverse(a), numeric_jacobian(se2.inverse, a), atol=1e-6)
+
+
+def test_interpolate_pose_wraps_the_angle_and_clamps():
+    stamps = np.array([0.0, 1.0])
+    poses = np.array([[0.0, 0.0, np.pi - 0.1], [1.0, 2.0, -np.pi + 0.1]])
+    mid = se2.interpolate_pose(stamps, poses, 0.5)
+    assert np.allclose(mid[:2], [0.5, 1.0]) and np.isclose(abs(mid[2]), np.pi)
+    assert np.allclose(se2.interpolate_pose(stamps, poses, -1.0), poses[0])
+    assert np.allclose(se2.interpolate_pose(stamps, poses, 5.0), poses[1])
+    assert se2.interpolate_pose(np.zeros(0), np.zeros((0, 3)), 0.0) is None

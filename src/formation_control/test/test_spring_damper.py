@@ -1,4 +1,5 @@
 """Spring-damper model: shapes, links, forces, energy, limits, NaN-safety."""
+import dataclasses
 import numpy as np
 import pytest
 
@@ -198,3 +199,13 @@ def test_admissible_shape_error_is_zero_on_the_column_and_on_the_shape():
     assert sd.admissible_shape_error(f.offsets, f, col) < 1e-12
     assert sd.admissible_shape_error(col, f, col) < 1e-12
     assert sd.admissible_shape_error(f.offsets + [[0, 0], [-1.0, 0], [-1.0, 0]], f, col) > 0.5
+
+
+def test_no_reverse_drops_only_the_backward_speed_not_the_turn():
+    """v_reverse_max = 0 and a command a hair backwards: v -> 0, omega kept (was scaled to 0 with v,
+    which left the leader facing away from its path for good: the door_opens deadlock)."""
+    params = dataclasses.replace(sd.SpringDamperParams(), v_reverse_max=0.0)
+    v, w, clamped = sd.saturate_command(-1e-4, 1.5, np.array([0.0, 1.5]), 0.1, params)
+    assert v == 0.0 and w == pytest.approx(1.5) and clamped
+    v, w, _ = sd.saturate_command(-0.3, 0.4, np.array([-0.2, 0.27]), 0.1, dataclasses.replace(params, v_reverse_max=0.2))
+    assert v == pytest.approx(-0.2) and w == pytest.approx(0.4 * 0.2 / 0.3)  # a reverse limit keeps the curvature

@@ -3,7 +3,7 @@ md_ekf:
   ros__parameters:
     robots: [robot0, robot1, robot2]     # leader first
     filter: md_ekf                       # ekf | md_ekf | schmidt
-    md_variant: paper                    # paper | previous_noise | regularised (see README)
+    md_variant: previous_noise           # previous_noise | augmented | paper | regularised (see README)
     ic_probability: 0.99                 # individual compatibility gate [1]
     jc_probability: 0.99                 # joint compatibility gate [1]
     # initial absolute poses in map, [x, y, yaw] per robot [m, m, rad] (office_door start, 1.5 m wedge)
@@ -15,3 +15,9 @@ md_ekf:
     gather_deadline: 0.3                 # [s]
     max_future: 0.5                      # [s]
     diagnostics_period: 1.0              # [s]
+    # Range offset common to all beams of one scan (the SICK's systematic error), per sensor: the
+    # observers' range_bias_sigma. Features of one scan then get their cross-covariances (README).
+    range_bias_sensors: [scan]
+    range_bias_sigma: [0.008660254037844387]   # [m] = 0.015/sqrt(3)
+    update_with_corners: false           # corners are paired and fused, not used in the update (README)
+    stale_after: 1.0                     # [s] diagnostics name a robot whose observations are older

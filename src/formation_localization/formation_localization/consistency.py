@@ -30,7 +30,8 @@ from formation_control.core.se2 import wrap_angle  # noqa: E402
 from formation_localization.core import scenario as sc  # noqa: E402
 from formation_localization.core.association import associate, stack_observations  # noqa: E402
 from formation_localization.core.features import StochasticMap, load_map_npz  # noqa: E402
-from formation_localization.core.filters import FILTERS, MD_VARIANTS, FormationFilter, Pairings, nees  # noqa: E402
+from formation_localization.core.filters import (DEFAULT_MD_VARIANT, FILTERS, MD_VARIANTS, FormationFilter, Pairings,  # noqa: E402
+                                                  nees)
 
 INITIAL_SIGMA = (0.05, 0.05, 0.02)  # initial pose uncertainty, leader and relative poses [m, m, rad]
 
@@ -78,7 +79,7 @@ def load_world_map(world: str) -> tuple[StochasticMap, np.ndarray | None, str]:
 
 def run_monte_carlo(runs: int, steps: int, robots: int, filters: list[str], seed: int,
                     stochastic_map: StochasticMap, association: str = 'jcbb',
-                    progress: bool = True, route: np.ndarray | None = None, md_variant: str = 'paper') -> dict:
+                    progress: bool = True, route: np.ndarray | None = None, md_variant: str = DEFAULT_MD_VARIANT) -> dict:
     """Return per-filter arrays: nees (runs, steps), errors (runs, steps+1, 3m), sigmas, update ms."""
     traj = sc.formation_trajectory(robots, steps, route)
     q_u = sc.odometry_covariances(robots)
@@ -196,7 +197,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument('--filter', default=','.join(FILTERS))
     p.add_argument('--steps', type=int, default=300)
     p.add_argument('--association', choices=('jcbb', 'known'), default='jcbb')
-    p.add_argument('--md-variant', choices=MD_VARIANTS, default='paper')
+    p.add_argument('--md-variant', choices=MD_VARIANTS, default=DEFAULT_MD_VARIANT)
     p.add_argument('--out', default='consistency_out')
     p.add_argument('--no-plot', action='store_true')
     return p.parse_args(argv)

@@ -20,8 +20,11 @@ def feature_set_from_msgs(features: Iterable[Feature], validate: bool = True) ->
     """Return a FeatureSet from Feature messages; ValueError on invalid content."""
     features = list(features)
     n = len(features)
+    types = np.array([f.type for f in features], dtype=np.int64)
+    if np.any((types < 0) | (types > 127)):  # uint8 on the wire; int8 here (an OverflowError otherwise)
+        raise ValueError('feature type must be POINT (0) or LINE (1)')
     result = FeatureSet(
-        types=np.array([f.type for f in features], dtype=np.int8),
+        types=types.astype(np.int8),
         params=np.array([f.params for f in features], dtype=float).reshape(n, 2),
         covariances=np.array([f.covariance for f in features], dtype=float).reshape(n, 2, 2),
         endpoints=np.array([f.endpoints for f in features], dtype=float).reshape(n, 4),

@@ -10,6 +10,7 @@ translates messages, parameters and timers.
 """
 from __future__ import annotations
 
+import pathlib
 
 import numpy as np
 import rclpy
@@ -25,6 +26,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from formation_control.core import formation_model as fm
 from formation_localization.conversions import feature_msgs_from_set, pose2d_msg, stochastic_map_from_msg
 from formation_localization.core.filters import FILTERS, MD_VARIANTS
+from formation_localization.core.checkpoint import load_checkpoint, save_checkpoint
 from formation_localization.core.pipeline import LeaderPipeline, PipelineConfig
 from formation_localization.core.validation import InputError, observation_features, odometry_pose
 
@@ -38,7 +40,7 @@ WARN_THROTTLE = 5.0  # [s]
 DEFAULTS = {
     'robots': ['robot0', 'robot1', 'robot2'],
     'filter': 'md_ekf',
-    'md_variant': 'paper',
+    'md_variant': 'previous_noise',
     'ic_probability': 0.99,
     'jc_probability': 0.99,
     'initial_poses': [0.0] * 9,
@@ -49,11 +51,17 @@ DEFAULTS = {
     'gather_deadline': 0.3,
     'max_future': 0.5,
     'diagnostics_period': 1.0,
+    'range_bias_sensors': ['scan'],
+    'range_bias_sigma': [0.008660254037844387],
+    'update_with_corners': False,
+    'stale_after': 1.0,
+    'checkpoint_file': '',
+    'checkpoint_period': 1.0,
 }
 DESCRIPTIONS = {
     'robots': 'robot ids, leader first',
     'filter': 'update: ekf | md_ekf | schmidt',
-    'md_variant': 'MD-EKF noise model: paper | previous_noise | regularised',
+    'md_variant': 'MD-EKF noise model: augmented | paper | previous_noise | regularised',
     'ic_probability': 'individual compatibility chi-square confidence [1]',
     'jc_probability': 'joint compatibility chi-square confidence [1]',
     'initial_poses': 'initial absolute poses in map, [x, y, yaw] per robot [m, m, rad]',
@@ -64,6 +72,12 @@ DESCRIPTIONS = {
     'gather_deadline': 'process an incomplete batch this long after it opened [s]',
     'max_future': 'reject stamps later than now + this [s]',
     'diagnostics_period': 'period of /diagnostics [s]',
+    'range_bias_sensors': 'sensors (observation message sensor field) whose scans share one range offset',
+    'range_bias_sigma': '1 sigma of that offset per listed sensor, = the observers\' range_bias_sigma [m]',
+    'update_with_corners': 'also update with corner observations (they are functions of two lines of the same scan)',
+    'stale_after': 'report a robot as stale when its newest observation is older than this [s]',
+    'checkpoint_file': "write the filter state here; a (re)started node resumes from it ('' = off)",
+    'checkpoint_period': 'write the checkpoint at most this often [s, stamps]',
 }
 
 
@@ -95,15 +109,36 @@ class MdEkfNode(Node):
         for key in ('ic_probability', 'jc_probability'):
             if not 0.0 < float(p[key]) < 1.0:
                 raise ValueError(f'parameter {key}: must be in (0, 1)')
+        bias_sensors = [str(v) for v in p['range_bias_sensors']]
+        bias_sigma = [float(v) for v in p['range_bias_sigma']]
+        if len(bias_sensors) != len(bias_sigma) or any(not np.isfinite(v) or v < 0 for v in bias_sigma):
+            raise ValueError('parameters range_bias_sensors / range_bias_sigma: need equally many names and '
+                             'finite non-negative values')
+        if not float(p['stale_after']) > 0:
+            raise ValueError('parameter stale_after: must be > 0')
         x0, _ = fm.leader_centric_from_absolute(poses.reshape(m, 3))
         self.pipeline = LeaderPipeline(PipelineConfig(
-            robot_ids=self.robots, filter_name=p['filter'], initial_state=x0,
+            robot_ids=self.robots, filter_name=p['filter'], md_variant=p['md_variant'], initial_state=x0,
             initial_sigma=tuple(p['initial_sigma']), odom_sigma_fixed=tuple(p['odom_sigma_fixed']),
             odom_sigma_rate=tuple(p['odom_sigma_rate']), ic_probability=float(p['ic_probability']),
             jc_probability=float(p['jc_probability']), gather_window=float(p['gather_window']),
-            gather_deadline=float(p['gather_deadline']), max_future=float(p['max_future'])))
+            gather_deadline=float(p['gather_deadline']), max_future=float(p['max_future']),
+            range_bias_sigma=dict(zip(bias_sensors, bias_sigma)), update_with_corners=bool(p['update_with_corners']),
+            stale_after=float(p['stale_after'])))
         self.md_variant = p['md_variant']
         self.filter_name = p['filter']
+        self.checkpoint_file = str(p['checkpoint_file'])
+        self.checkpoint_period = float(p['checkpoint_period'])
+        self.last_checkpoint = -float('inf')
+        self.restored_from = ''
+        if self.checkpoint_file and pathlib.Path(self.checkpoint_file).is_file():
+            # A restart: resume from the last cycle the previous process finished (core/checkpoint.py).
+            ck = load_checkpoint(self.checkpoint_file)  # ValueError: one line at start, exit 2
+            problem = self.pipeline.restore(ck)
+            if problem:
+                raise ValueError(f'checkpoint {self.checkpoint_file}: {problem}')
+            self.restored_from = f'{self.checkpoint_file} (stamp {ck.stamp:.2f} s)'
+            self.get_logger().warning(f'resuming from checkpoint {self.restored_from}')
         self.cycles = 0
         self.last_error = ''
         self.state_pub = self.create_publisher(FormationState, '/formation/state', STATE_QOS)
@@ -136,6 +171,8 @@ class MdEkfNode(Node):
         try:
             if len(msg.features) == 0:
                 raise InputError('empty_map')
+            if msg.header.frame_id not in ('', 'map'):
+                raise InputError('bad_frame', msg.header.frame_id)
             stochastic_map = stochastic_map_from_msg(msg)
         except InputError as exc:
             self._rejected('/map/features', self.pipeline.reject(exc.reason))
@@ -176,9 +213,13 @@ class MdEkfNode(Node):
         except InputError as exc:
             self._rejected(topic, self.pipeline.reject(exc.reason))
             return
-        reason = self.pipeline.add_observations(robot, _stamp(msg.header.stamp), fs, self._now())
+        reason = self.pipeline.add_observations(robot, _stamp(msg.header.stamp), fs, self._now(), msg.sensor)
         if reason:
             self._rejected(topic, reason)
+            return
+        # A batch completed by this message is processed now, not at the next cycle tick: less
+        # latency, and the pipeline keeps running while /clock stands still (sim lockstep).
+        self.on_cycle_timer()
 
     def on_cycle_timer(self) -> None:
         """Process every batch that is complete or past its deadline, and publish."""
@@ -193,6 +234,11 @@ class MdEkfNode(Node):
                 self.get_logger().error(f'filter update failed: {result.update.reason}',
                                         throttle_duration_sec=WARN_THROTTLE)
             self._publish(result)
+            if self.checkpoint_file and result.stamp - self.last_checkpoint >= self.checkpoint_period:
+                ck = self.pipeline.checkpoint()
+                if ck is not None:
+                    save_checkpoint(self.checkpoint_file, ck)
+                    self.last_checkpoint = result.stamp
 
     def _publish(self, result) -> None:
         filt = self.pipeline.filter
@@ -244,16 +290,25 @@ class MdEkfNode(Node):
                            'nis': f'{res.update.nis:.3f}', 'nis_dof': str(res.update.dof),
                            'update_mode': res.update.mode, 'update_ok': str(res.update.ok),
                            'missing_robots': ','.join(res.missing_robots),
+                           'missing_sensors': ','.join(res.missing_sensors),
                            'fused_features': str(len(res.fused.features))})
             values.update({f'time_{k}_ms': f'{v:.3f}' for k, v in res.timings_ms.items()})
         values.update({f'rejected_{k}': str(v) for k, v in sorted(self.pipeline.rejected.items())})
+        status = self.pipeline.robot_status(self._now())
+        values.update({f'observations_{r}': v for r, v in status.items()})
+        absent = [f'{r} ({v})' for r, v in status.items() if v != 'ok']
+        if res is not None:
+            absent += [f'{r} (not in the last batch)' for r in res.missing_robots if status.get(r) == 'ok']
+        values['stale_robots'] = ','.join(r for r, v in status.items() if v != 'ok')
+        values['restored_from_checkpoint'] = ('discarded: from an earlier run' if self.pipeline.discarded_checkpoint
+                                              else self.restored_from or 'no')
         st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         if self.pipeline.map is None:
             st.level, st.message = DiagnosticStatus.WARN, 'waiting for /map/features'
         elif self.last_error:
             st.level, st.message = DiagnosticStatus.ERROR, self.last_error
-        elif res is not None and res.missing_robots:
-            st.level, st.message = DiagnosticStatus.WARN, 'missing robots: ' + ','.join(res.missing_robots)
+        elif absent:
+            st.level, st.message = DiagnosticStatus.WARN, 'missing robots: ' + ', '.join(absent)
         else:
             st.level, st.message = DiagnosticStatus.OK, 'ok'
         arr = DiagnosticArray()

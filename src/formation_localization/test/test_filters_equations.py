@@ -138,16 +138,104 @@ def test_md_update_equals_exact_conditioning_on_a_linear_case():
     x1_exact, p1_exact = row_x1 @ m_post, row_x1 @ c_post @ row_x1.T
     # filter: plain update at k-1 (white R = G P_F Gᵀ), predict, MD update at k
     nu0 = z0 - h0 @ mu0 - g0 @ y_hat[set0]
-    dx, p0_post, _ = flt.plain_update(p0, nu0, h0, g0, p_m[np.ix_(set0, set0)], np.zeros((4, 4)))
+    dx, p0_post, _, _ = flt.plain_update(p0, nu0, h0, g0, p_m[np.ix_(set0, set0)], np.zeros((4, 4)))
     x0_post = mu0 + dx
     x1_pred, p1_pred = f @ x0_post, f @ p0_post @ f.T + q
     nu1 = z1 - h1 @ x1_pred - g1 @ y_hat[set1]
     nu0_post = z0 - h0 @ x0_post - g0 @ y_hat[set0]
-    dx1, p1, nis = flt.md_update(p1_pred, nu1, nu0_post, h1, h0, g1, g0, r_e, f, q,
+    dx1, p1, nis, _ = flt.md_update(p1_pred, nu1, nu0_post, h1, h0, g1, g0, r_e, f, q,
                                  p_m[np.ix_(set1, set1)], p_m[np.ix_(set1, set0)], p_m[np.ix_(set0, set0)])
     np.testing.assert_allclose(x1_pred + dx1, x1_exact, atol=1e-9)
     np.testing.assert_allclose(p1, p1_exact, atol=1e-9)
     assert np.isfinite(nis) and nis > 0
+
+
+def _two_step_white_noise_case(seed: int):
+    """Linear two-step case whose observations carry white noise at k-1 AND at k (the live sim's situation).
+
+    Returns the exact posterior of x_k given (z_{k-1}, z_k) and the filter's inputs.
+    """
+    rng = np.random.default_rng(seed)
+    n, nf = 3, 4
+    f = np.eye(n) + 0.1 * rng.normal(size=(n, n))
+    q = spd(rng, n, 0.01)
+    p0 = spd(rng, n, 0.5)
+    mu0 = rng.normal(size=n)
+    y_hat = rng.normal(size=2 * nf)
+    l = np.tril(rng.normal(size=(2 * nf, 2 * nf)))
+    p_m = 0.05 * (l @ l.T) + 0.2 * np.ones((2 * nf, 2 * nf)) + 0.01 * np.eye(2 * nf)
+    set0, set1 = np.array([0, 1, 2, 3]), np.array([2, 3, 4, 5, 6, 7])
+    h0, h1 = rng.normal(size=(4, n)), rng.normal(size=(6, n))
+    g0, g1 = np.eye(4) + 0.2 * rng.normal(size=(4, 4)), np.eye(6) + 0.2 * rng.normal(size=(6, 6))
+    r_e0, r_e1 = spd(rng, 4, 0.3), spd(rng, 6, 0.3)  # white observation noise at k-1 and k, not small
+    # joint vector u = [x0 (n), v (n), y (2nf), e0 (4), e1 (6)]
+    dim = 2 * n + 2 * nf + 10
+    mean = np.r_[mu0, np.zeros(n), y_hat, np.zeros(10)]
+    cov = np.zeros((dim, dim))
+    cov[:n, :n], cov[n:2 * n, n:2 * n] = p0, q
+    cov[2 * n:2 * n + 2 * nf, 2 * n:2 * n + 2 * nf] = p_m
+    cov[-10:-6, -10:-6], cov[-6:, -6:] = r_e0, r_e1
+    sel_y0 = np.zeros((4, 2 * nf))
+    sel_y0[np.arange(4), set0] = 1
+    sel_y1 = np.zeros((6, 2 * nf))
+    sel_y1[np.arange(6), set1] = 1
+    row_x1 = np.hstack([f, np.eye(n), np.zeros((n, dim - 2 * n))])
+    row_z0 = np.hstack([h0, np.zeros((4, n)), g0 @ sel_y0, np.eye(4), np.zeros((4, 6))])
+    row_z1 = np.hstack([h1 @ f, h1, g1 @ sel_y1, np.zeros((6, 4)), np.eye(6)])
+    truth = mean + np.linalg.cholesky(cov + 1e-12 * np.eye(dim)) @ rng.normal(size=dim)
+    z0, z1 = row_z0 @ truth, row_z1 @ truth
+    m_post, c_post = _condition(mean, cov, np.vstack([row_z0, row_z1]), np.r_[z0, z1])
+    exact = (row_x1 @ m_post, row_x1 @ c_post @ row_x1.T)
+    # filter: plain update at k-1 (map noise white, plus the observation noise), predict, MD update at k
+    nu0 = z0 - h0 @ mu0 - g0 @ y_hat[set0]
+    dx, p0_post, _, eps0 = flt.plain_update(p0, nu0, h0, g0, p_m[np.ix_(set0, set0)], r_e0)
+    x0_post = mu0 + dx
+    x1_pred, p1_pred = f @ x0_post, f @ p0_post @ f.T + q
+    eps0.cross = f @ eps0.cross  # Cov(e_pred, ε_{k-1}) after the prediction
+    nu1 = z1 - h1 @ x1_pred - g1 @ y_hat[set1]
+    nu0_post = z0 - h0 @ x0_post - g0 @ y_hat[set0]
+    args = (p1_pred, nu1, nu0_post, h1, h0, g1, g0, r_e1, f, q,
+            p_m[np.ix_(set1, set1)], p_m[np.ix_(set1, set0)], p_m[np.ix_(set0, set0)], r_e0)
+    return exact, x1_pred, args, eps0
+
+
+def test_md_update_augmented_equals_exact_conditioning_with_white_noise_at_both_steps():
+    """The k-1 observation noise is in r_k = ν_k - Λ ν_{k-1}: 'augmented' accounts for it exactly.
+
+    Regression of the live over-confidence (replay of a door_opens recording: MD-EKF ANEES 30.7 / 9,
+    18 % of steps below the upper bound with 'paper'): the paper's w_k omits ε_{k-1}, so when the
+    differencing removes the map noise the white observation noise is under-counted. Here 'paper'
+    (and 'previous_noise', which ignores the cross-covariance with the state) is visibly off.
+    """
+    for seed in (3, 11, 29):
+        (x_exact, p_exact), x1_pred, args, eps0 = _two_step_white_noise_case(seed)
+        dx, p1, nis, _ = flt.md_update(*args, variant='augmented', prev_obs=eps0)
+        np.testing.assert_allclose(x1_pred + dx, x_exact, atol=1e-9)
+        np.testing.assert_allclose(p1, p_exact, atol=1e-9)
+        _, p_paper, _, _ = flt.md_update(*args, variant='paper')
+        _, p_prev, _, _ = flt.md_update(*args, variant='previous_noise')
+        # paper: under-counts the noise -> smaller covariance than the exact one (over-confident)
+        assert np.trace(p_paper) < np.trace(p_exact) - 1e-3
+        assert not np.allclose(p_prev, p_exact, atol=1e-4)
+
+
+def test_formation_filter_tracks_previous_observation_cross_covariance():
+    """The filter object carries Cov(e_R, ε_{k-1}) = -K R_E through predictions (F accumulated)."""
+    from formation_localization.core.features import FeatureSet, StochasticMap
+    feats = FeatureSet(types=np.array([0, 0], dtype=np.int8), params=np.array([[2.0, 0.0], [2.0, np.pi / 2]]),
+                       covariances=np.tile(np.eye(2) * 1e-4, (2, 1, 1)), endpoints=np.zeros((2, 4)),
+                       ids=np.arange(2, dtype=np.int32))
+    pm = StochasticMap(feats, np.eye(4) * 1e-3 + 5e-4)
+    filt = flt.FormationFilter('md_ekf', np.zeros(3), np.eye(3) * 0.01, pm)
+    pair = flt.Pairings(np.zeros(2, int), np.zeros(2, np.int8), np.array([[2.01, 0.0], [1.99, np.pi / 2]]),
+                        np.tile(np.eye(2) * 4e-4, (2, 1, 1)), np.arange(2))
+    assert filt.update(pair).mode == 'plain'
+    cross = filt._previous.obs_noise.cross.copy()
+    assert cross.shape == (3, 4) and np.abs(cross).max() > 0
+    filt.predict(np.array([[0.1, 0.0, 0.05]]), np.tile(np.eye(3) * 1e-6, (1, 1, 1)))
+    filt.predict(np.array([[0.1, 0.02, -0.05]]), np.tile(np.eye(3) * 1e-6, (1, 1, 1)))
+    np.testing.assert_allclose(filt._previous.obs_noise.cross, filt._f_acc @ cross, atol=1e-15)
+    assert filt.update(pair).mode == 'differenced'
 
 
 def test_ekf_update_differs_from_exact_when_map_noise_is_correlated():
@@ -158,9 +246,9 @@ def test_ekf_update_differs_from_exact_when_map_noise_is_correlated():
     h = np.eye(2)
     g = np.eye(2)
     p_f = np.eye(2) * 0.5
-    dx, p1, _ = flt.plain_update(p, np.ones(2), h, g, p_f, np.zeros((2, 2)))
+    dx, p1, _, _ = flt.plain_update(p, np.ones(2), h, g, p_f, np.zeros((2, 2)))
     # second update with the same feature counted again as white noise shrinks P further (over-confidence)
-    _, p2, _ = flt.plain_update(p1, np.ones(2), h, g, p_f, np.zeros((2, 2)))
+    _, p2, _, _ = flt.plain_update(p1, np.ones(2), h, g, p_f, np.zeros((2, 2)))
     exact = np.linalg.inv(np.linalg.inv(p) + np.linalg.inv(p_f))  # the same map error seen twice adds nothing
     np.testing.assert_allclose(p1, exact, atol=1e-12)
     assert np.trace(p2) < 0.8 * np.trace(exact)

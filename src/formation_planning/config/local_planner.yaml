@@ -5,10 +5,18 @@ local_planner:
     resolution: 0.05        # [m/cell]
     samples: 32             # feature samples per local map
     fov_samples: 32         # robot pose samples for P(seen)
-    fov_decimation: 4       # P(seen) on 4x coarser cells (20 cm), upsampled
-    laser_range: 8.0        # SICK LMS-200 [m]
+    fov_decimation: 4       # P(seen) on 4x coarser cells (20 cm), upsampled (far-corner test: safe)
+    laser_range: 8.0        # SICK LMS-200 on every robot [m]
     laser_fov_deg: 180.0    # SICK LMS-200 [deg]
-    seen_probability: 0.9   # cells seen with P >= 0.9 update the persistent map
+    follower_laser_range: 5.6      # Hokuyo URG-04LX on the followers [m] (0 = none)
+    follower_laser_fov_deg: 240.0  # Hokuyo URG-04LX [deg]
+    bearing_bins: 360       # occlusion: pseudo-angle bins over 360 deg (0.64-1.27 deg each)
+    gap_bins: 3             # occluder ranges min-filtered over +-3 bins: gaps of < ~4-7 deg between pieces close
+    occlusion_margin: 0.05  # a cell is seen free only if its far corner is 5 cm before the first occluder [m]
+    occlusion_risk: 0.0     # any cell hit by a feature sample occludes
+    robot_radius: 0.3       # teammates occlude as discs [m] (Pioneer 3-AT)
+    footprint_radius: 0.35  # local obstacles inflated by the leader's 0.25 m half-width + 0.1 m [m]
+    seen_probability: 0.9   # cells with free-space evidence in >= 90 % of pose samples take the observed risk
     obstacle_risk: 0.25     # risk > 0.25 -> obstacle (eq. 16 cost inf); a certain wall on a cell border gives 0.5 + 0.5
     waypoint_spacing: 0.5   # global path -> waypoints [m]
     memory_size: 60.0       # persistent map side without a global map [m]

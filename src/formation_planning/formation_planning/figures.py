@@ -98,7 +98,7 @@ def figure4(out: Path) -> Path:
         ax.set_xlabel('x [m]')
         ax.legend(loc='lower left', fontsize=7)
     fig.suptitle('Fig. 4: leader-centric local risk map (10 m, 5 cm), fused features (yellow), '
-                 'P(seen) = 0.9 (orange)')
+                 'P(free-space evidence) = 0.9 (orange)')
     path = out / 'fig4_local_replan.png'
     fig.savefig(path, dpi=110)
     plt.close(fig)

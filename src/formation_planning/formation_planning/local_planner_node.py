@@ -29,6 +29,8 @@ from formation_planning.ros_common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, 
                                            path_msg, path_xy, percentile_ms, risk_from_msg, risk_map_msg, run)
 
 TIMING_WINDOW = 200  # recent cycles kept for median / p99 [1]
+MAX_PATH_LENGTH = 1.0e4  # longest global path accepted [m] (the 250 m loop 40 times)
+MAX_FEATURE_DISTANCE = 100.0  # fused features are observed (<= 8 m laser + formation); beyond: garbage [m]
 
 
 class LocalPlannerNode(Node):
@@ -45,6 +47,21 @@ class LocalPlannerNode(Node):
             fov_decimation=int(declare(self, 'fov_decimation', d.fov_decimation, 'P(seen) grid coarsening [1]')),
             laser_range=float(declare(self, 'laser_range', d.laser_range, 'SICK range [m]')),
             laser_half_fov=math.radians(float(declare(self, 'laser_fov_deg', 180.0, 'SICK field of view [deg]')) / 2),
+            follower_laser_range=float(declare(self, 'follower_laser_range', d.follower_laser_range,
+                                               "followers' second laser (Hokuyo) range, 0 = none [m]")),
+            follower_laser_half_fov=math.radians(float(declare(
+                self, 'follower_laser_fov_deg', math.degrees(2 * d.follower_laser_half_fov),
+                "followers' second laser field of view [deg]")) / 2),
+            bearing_bins=int(declare(self, 'bearing_bins', d.bearing_bins, 'occlusion bearing bins over 360 deg [1]')),
+            gap_bins=int(declare(self, 'gap_bins', d.gap_bins,
+                                 'occluder ranges min-filtered over +-gap_bins bins (closes feature gaps) [1]')),
+            occlusion_margin=float(declare(self, 'occlusion_margin', d.occlusion_margin,
+                                           'cells are seen free only this much before the first occluder [m]')),
+            occlusion_risk=float(declare(self, 'occlusion_risk', d.occlusion_risk,
+                                         'observed cells with risk above this occlude the lasers [1]')),
+            robot_radius=float(declare(self, 'robot_radius', d.robot_radius, 'teammates occlude as discs of this [m]')),
+            footprint_radius=float(declare(self, 'footprint_radius', d.footprint_radius,
+                                           "obstacles inflated by the leader's half-width + margin [m]")),
             seen_probability=float(declare(self, 'seen_probability', d.seen_probability,
                                            'update a cell only if P(seen) >= this [1]')),
             obstacle_risk=float(declare(self, 'obstacle_risk', d.obstacle_risk,
@@ -62,7 +79,14 @@ class LocalPlannerNode(Node):
                   (0 < p.laser_half_fov <= math.pi, 'laser_fov_deg in (0, 360]'),
                   (0 <= p.seen_probability <= 1, 'seen_probability in [0, 1]'),
                   (0 <= p.obstacle_risk < 1, 'obstacle_risk in [0, 1)'),
-                  (p.waypoint_spacing > 0, 'waypoint_spacing > 0')]
+                  (p.waypoint_spacing > 0, 'waypoint_spacing > 0'),
+                  (p.follower_laser_range >= 0 and 0 <= p.follower_laser_half_fov <= math.pi,
+                   'follower_laser_range >= 0, follower_laser_fov_deg in [0, 360]'),
+                  (p.bearing_bins >= 8 and 0 <= p.gap_bins < p.bearing_bins // 4,
+                   'bearing_bins >= 8, 0 <= gap_bins < bearing_bins / 4'),
+                  (p.occlusion_margin >= 0 and p.robot_radius >= 0 and p.footprint_radius >= 0,
+                   'occlusion_margin, robot_radius, footprint_radius >= 0'),
+                  (0 <= p.occlusion_risk < 1, 'occlusion_risk in [0, 1)')]
         for ok, what in checks:
             if not ok:
                 raise ConfigError(f'bad parameter: need {what}')
@@ -121,6 +145,9 @@ class LocalPlannerNode(Node):
             if msg.header.frame_id not in ('', 'map'):
                 raise ValueError(f'frame {msg.header.frame_id!r} is not map')
             xy = path_xy(msg)
+            length = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
+            if not length <= MAX_PATH_LENGTH:  # waypoints every 0.5 m: a 1e9 m path would need 2e9 of them
+                raise ValueError(f'path length {length:.3g} m exceeds {MAX_PATH_LENGTH} m')
         except ValueError as exc:
             self._reject('global path', exc)
             return
@@ -144,6 +171,9 @@ class LocalPlannerNode(Node):
             if msg.header.frame_id != self.leader_frame:
                 raise ValueError(f'frame {msg.header.frame_id!r} is not {self.leader_frame}')
             features = observations_from_msg(msg)
+            if len(features) and max(np.abs(features.endpoints).max(), np.abs(features.params[:, 0]).max()) \
+                    > MAX_FEATURE_DISTANCE:
+                raise ValueError(f'a fused feature lies beyond {MAX_FEATURE_DISTANCE} m of the leader')
             t0 = time.perf_counter()
             result = self.planner.update(self.leader, features, self.rel_poses, self.rel_cov)
         except ValueError as exc:

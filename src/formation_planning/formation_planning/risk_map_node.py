@@ -11,12 +11,13 @@ from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
 
 from formation_localization.conversions import stochastic_map_from_msg
-from formation_planning.core.risk_map import DEFAULT_MARGIN, compute_risk_map
+from formation_planning.core.risk_map import DEFAULT_MARGIN, compute_risk_map, feature_extent
 from formation_planning.ros_common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, MAP_QOS, WARN_THROTTLE, ConfigError,
                                            declare, diagnostics_msg, occupancy_msg, risk_map_msg, run)
 
 DEFAULT_RESOLUTION = 0.17  # [m/cell] the Fig. 3 reproduction's cell size (README)
 DEFAULT_SAMPLES = 1000  # [1] standard error <= 0.016 per cell
+MAX_MAP_CELLS = 4_000_000  # risk grid cells; the 250 m loop at 0.17 m needs < 0.5 M; beyond: garbage [1]
 
 
 class RiskMapNode(Node):
@@ -46,7 +47,13 @@ class RiskMapNode(Node):
         """Validate the map, sample its risk grid and publish it (float and OccupancyGrid)."""
         self.stats['maps_received'] += 1
         try:
+            if msg.header.frame_id not in ('', 'map'):
+                raise ValueError(f'map frame {msg.header.frame_id[:40]!r} is not map')
             stochastic_map = stochastic_map_from_msg(msg)
+            x0, y0, x1, y1 = feature_extent(stochastic_map.features)
+            cells = ((x1 - x0 + 2 * self.margin) / self.resolution) * ((y1 - y0 + 2 * self.margin) / self.resolution)
+            if not cells <= MAX_MAP_CELLS:  # memory and minutes of sampling: garbage, not a map
+                raise ValueError(f'map needs {cells:.3g} grid cells (> {MAX_MAP_CELLS})')
             t0 = time.perf_counter()
             rm = compute_risk_map(stochastic_map, self.resolution, self.samples, self.seed, self.margin)
             self.stats['compute_ms'] = round(1e3 * (time.perf_counter() - t0), 1)

@@ -25,3 +25,12 @@ def test_closed_door_keeps_the_next_waypoint():
     r, lp = scene.result, scene.planner
     assert r.ok and r.target == lp.next_index
     assert not crosses_door(r.path_map)
+
+
+def test_open_door_without_free_space_evidence_keeps_the_prior_door():
+    # The same open door, but the fused view has nothing behind it (no north-corridor wall): no laser
+    # return through the opening, so no free-space evidence: the prior (closed) door stays.
+    scene = fig4_scene(door_open=True, far_wall=False)
+    r, lp = scene.result, scene.planner
+    assert r.ok and r.target == lp.next_index
+    assert not crosses_door(r.path_map)

@@ -135,3 +135,17 @@ def test_bad_requests_give_reasons(risk, start, goal, mode, reason):
     grid = GridSpec(0, 0, 0.1, max(risk.shape[1], 1), max(risk.shape[0], 1)) if risk.size else GridSpec(0, 0, 0.1, 1, 1)
     out = plan_on_map(risk, grid, start, goal, 0.0, mode=mode, threshold=0.5)
     assert not out.ok and reason in out.reason
+
+
+def test_inflate_fast_paths_equal_the_2d_maximum_filter():
+    # Float/int risk (row-wise 1-D max filters) and bool masks (row distance + shifted compares) give
+    # exactly ndimage.maximum_filter with the disc footprint, constant 0 outside, on odd shapes too.
+    from formation_planning.core.global_planner import disc
+    rng = np.random.default_rng(3)
+    for shape in [(200, 200), (37, 53), (5, 90), (3, 3), (1, 7), (20, 2)]:
+        for r in (1, 2, 3, 7, 12):
+            for a in (rng.random(shape).astype(np.float32), rng.integers(0, 1000, shape), rng.random(shape) - 0.7,
+                      rng.random(shape) < 0.03):
+                ref = ndimage.maximum_filter(a, footprint=disc(r), mode='constant', cval=0)
+                got = inflate(a, r * 0.05, 0.05)
+                assert got.dtype == ref.dtype and np.array_equal(got, ref), (shape, r, a.dtype)

@@ -82,16 +82,22 @@ def test_enclosed_leader_is_dead_end():
     assert out.dead_end and not out.ok and 'dead end' in out.reason
 
 
-def test_unseen_cells_are_not_updated():
+def test_observed_obstacle_raises_memory_but_only_seen_cells_clear():
     lp = planner()
     behind = walls([(-1.025, -3.0, -1.025, 3.0)])  # behind the leader (facing +x), leader-only FOV
     out = lp.update(np.zeros(3), behind, *LEADER_ONLY)
     r, c, _ = out.grid.cell_of(np.array([-1.025, 0.0]))
     assert out.seen[r, c] == 0.0
-    assert out.risk[r, c] == 0.0  # the wall was not applied
-    rel = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, np.pi]])
-    out = lp.update(np.zeros(3), behind, rel, np.zeros((6, 6)))
-    assert out.seen[r, c] == 1.0 and out.risk[r, c] == 1.0
+    assert out.risk[r, c] == 1.0  # a fused-view obstacle is written wherever it is
+    r2, c2, _ = out.grid.cell_of(np.array([-2.0, 0.0]))
+    assert np.isnan(lp.memory[lp.memory_grid.cell_of(np.array([-2.0, 0.0]))[:2]])  # behind it: never cleared
+    assert out.seen[r2, c2] == 0.0
+    # The leader turns round: the wall is the first return, the cells before it are seen free.
+    out = lp.update(np.array([0.0, 0.0, np.pi]), walls([(1.025, 3.0, 1.025, -3.0)]), *LEADER_ONLY)
+    r3, c3, _ = out.grid.cell_of(np.array([0.5, 0.0]))  # map (-0.5, 0) in the leader frame facing -x
+    assert out.seen[r3, c3] == 1.0 and out.risk[r3, c3] == 0.0
+    r4, c4, _ = out.grid.cell_of(np.array([1.025, 0.0]))  # the wall, now ahead
+    assert out.risk[r4, c4] == 1.0  # the wall itself stays
 
 
 def test_fov_probability_geometry_and_uncertainty():

@@ -67,6 +67,8 @@ class MissionMonitor(Node):
         self._declare('timeout_override', 0.0, 'If > 0, replaces timeout [s, sim time] (launch arg)')
         self._declare('wall_timeout', 0.0, 'If > 0, ends the mission after this wall time [s]')
         self._declare('progress_period', 10.0, 'Progress print period [s, sim time]')
+        self._declare('stop_on_collision', True, 'End the mission at the first collision (false: keep running, '
+                      'collisions still counted; the fuzz test uses it)')
         self._declare('figures', True, 'Write PNG figures at the end')
         p = self.get_parameter
         self.scenario = str(p('scenario').value)
@@ -107,6 +109,7 @@ class MissionMonitor(Node):
         self.scan_stamps: set[float] = set()
         self.state_stamps: set[float] = set()
         self.diag_dropped = 0
+        self.sim_timing: dict = {}  # the sim's lockstep counters and achieved real-time factor (its /diagnostics)
         self.states_received = 0
         self.outcome: str | None = None
         self.end_time = 0.0
@@ -178,8 +181,10 @@ class MissionMonitor(Node):
 
     def on_state(self, msg: FormationState) -> None:
         """Queue a state for scoring once ground truth covers its stamp."""
-        if list(msg.robot_ids) != self.robot_ids:
-            return
+        n = 3 * len(self.robot_ids)
+        if list(msg.robot_ids) != self.robot_ids or len(msg.state) != n or len(msg.covariance) != n * n \
+                or len(msg.absolute_poses) != len(self.robot_ids):
+            return  # not this formation's state, or malformed (scored states come from md_ekf)
         self.states_received += 1
         self.filter_name = msg.filter
         self.state_stamps.add(round(_stamp_s(msg.header.stamp), 3))
@@ -267,6 +272,8 @@ class MissionMonitor(Node):
     def on_risk_grid(self, msg: OccupancyGrid) -> None:
         """Keep the global risk map (0-100) for the trajectory figure."""
         info = msg.info
+        if len(msg.data) != info.height * info.width or not math.isfinite(info.resolution):
+            return  # malformed grid (figure only)
         grid = np.asarray(msg.data, dtype=float).reshape(info.height, info.width) / 100.0
         self.risk_grid = (np.where(grid < 0, 0.0, grid),
                           (info.origin.position.x, info.origin.position.y, info.resolution))
@@ -287,6 +294,11 @@ class MissionMonitor(Node):
                                         'p99': float(values['cycle_ms_p99'])}
                 if 'messages_dropped' in values:
                     self.diag_dropped = max(self.diag_dropped, int(values['messages_dropped']))
+                if status.name == 'sim' and 'lockstep_waits' in values:
+                    self.sim_timing = {'lockstep': values.get('lockstep') == 'True',
+                                       'lockstep_waits': int(values['lockstep_waits']),
+                                       'lockstep_timeouts': int(values['lockstep_timeouts']),
+                                       'achieved_real_time_factor': float(values['achieved_real_time_factor'])}
             except ValueError:
                 continue
 
@@ -305,7 +317,7 @@ class MissionMonitor(Node):
                   f'waypoint={self.current_waypoint}  replans={self.replans}  collisions={self.collisions}  '
                   f'states={self.states_received}', flush=True)
         wall_timeout = float(self.get_parameter('wall_timeout').value)
-        if self.collisions > 0:
+        if self.collisions > 0 and bool(self.get_parameter('stop_on_collision').value):
             self.outcome = 'collision'
         elif distance <= float(self.get_parameter('goal_tolerance').value):
             self.outcome = 'goal_reached'
@@ -370,6 +382,7 @@ class MissionMonitor(Node):
                 'what': 'md_ekf time_total_ms (1 Hz samples) + local_planner cycle_ms, median + median and '
                         'p99 + p99 (an upper bound of the p99 of the sum)'},
             'messages_dropped': int(dropped + self.diag_dropped),
+            'sim_timing': self.sim_timing,
             'state_samples': len(self.samples), 'states_received': self.states_received,
             'max_waypoint_jump': self.max_waypoint_jump, 'shortcut_points': self.shortcut_points,
             'door_distance_m': self.door_distances(), 'global_plans': len(self.global_paths),

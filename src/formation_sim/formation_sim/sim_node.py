@@ -7,10 +7,14 @@ every step it publishes /clock, odometry/ground truth and the scans due, all sta
 the new sim time. The sim never runs ahead of real time x real_time_factor: when the
 machine cannot keep up, the lag beyond MAX_CATCHUP_STEPS is dropped and sim time slows
 down (achieved factor and lag resets 'late_ticks' in /diagnostics).
-With ``lockstep`` true the sim also waits, after every SICK scan cycle, until every robot
-has sent a cmd_vel since that scan (or ``lockstep_timeout`` wall seconds pass, counted),
-so a scan -> estimate -> command pipeline that is slower than the chosen factor holds the
-simulation instead of falling behind it.
+With ``lockstep`` true the sim also waits, after every SICK scan cycle, for a barrier (or
+``lockstep_timeout`` wall seconds, counted), so a scan -> estimate -> plan pipeline that is
+slower than the chosen factor holds the simulation instead of falling behind it. The barrier
+is ``lockstep_barrier``: empty = every robot has sent a cmd_vel since that scan (controllers
+that answer each scan); a topic name = a formation_msgs/MissionStatus on that topic stamped at or after
+the scan (the mission uses /planning/local_status, the end of the leader's per-scan pipeline: its
+nodes process on message arrival, so they run while /clock stands still; the controllers'
+sim-time timers then act on the fresh plan once time moves on).
 """
 from __future__ import annotations
 
@@ -22,6 +26,7 @@ import numpy as np
 from rclpy.time import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from formation_control.node_runtime import ConfigError, run_node
+from formation_msgs.msg import MissionStatus
 from formation_msgs.srv import SetDoor
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
@@ -45,6 +50,7 @@ COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)  # matches rclpy's best-effort clock sub
 COUNT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+BARRIER_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)  # any publisher; a loss = one timeout
 DIAGNOSTICS_PERIOD = 1.0   # wall [s]
 UNUSED_VARIANCE = 1.0e6    # z, roll, pitch of a planar robot in 6x6 covariances [m^2, rad^2]
 MAX_CATCHUP_STEPS = 4      # most steps one timer tick may take to catch up with the wall clock [-]
@@ -81,6 +87,8 @@ class SimNode(Node):
         seed = p('seed', 0, 'seed of all simulated noise')
         self._lockstep = p('lockstep', False, 'wait after each scan cycle for every robot to send cmd_vel')
         self._lockstep_timeout = p('lockstep_timeout', 1.0, 'longest lockstep wait [wall s]')
+        barrier = p('lockstep_barrier', '', "lockstep waits for: '' every robot's cmd_vel, or a "
+                    'formation_msgs/MissionStatus topic stamped at or after the scan')
         self._odom_period = p('odom_period', 0.05, 'period of odom and ground_truth [s] (sim time)')
         self._hokuyo_on_leader = p('hokuyo_on_leader', False, 'also give robot0 a Hokuyo (paper: followers only)')
         systematic = p('systematic_laser_error', True, 'add a per-scan range offset uniform in +-bias_max')
@@ -130,6 +138,11 @@ class SimNode(Node):
                                                    lambda msg, i=i: self.handle_cmd_vel(i, msg), COMMAND_QOS)
                           for i, n in enumerate(names)]
         self._door_srv = self.create_service(SetDoor, '/sim/set_door', self.handle_set_door)
+        self._barrier_topic = str(barrier)
+        self._last_scan_ns = 0
+        if self._barrier_topic:
+            self._barrier_sub = self.create_subscription(MissionStatus, self._barrier_topic, self.handle_barrier,
+                                                         BARRIER_QOS)
 
         self._cmd_count = [0] * count
         self._awaiting: set[int] = set()
@@ -175,10 +188,17 @@ class SimNode(Node):
         robot = self.sim.robots[index]
         result = robot.command(msg.linear.x, msg.angular.z, self.sim.time)
         self._cmd_count[index] += 1
-        self._awaiting.discard(index)
+        if not self._barrier_topic:
+            self._awaiting.discard(index)
         if result != 'ok':
             self.get_logger().warning(f'{robot.name}/cmd_vel {result} (v={msg.linear.x}, w={msg.angular.z})',
                                       throttle_duration_sec=2.0)
+
+    def handle_barrier(self, msg: MissionStatus) -> None:
+        """Release the lockstep wait once the pipeline's output for the last scan has arrived."""
+        stamp_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        if stamp_ns >= self._last_scan_ns:
+            self._awaiting.clear()
 
     def handle_set_door(self, request: SetDoor.Request, response: SetDoor.Response) -> SetDoor.Response:
         """Open or close a door of the world."""
@@ -248,6 +268,7 @@ class SimNode(Node):
                         self._scan_wall.append(time.perf_counter() - w0)
                         pubs[robot.name].publish(self._scan_msg(model, robot.name, ranges, stamp))
                 if laser == 'sick' and self._lockstep:
+                    self._last_scan_ns = int(round(self.sim.time * 1e9))
                     self._awaiting = set(range(len(self.sim.robots)))
                     self._await_since = time.monotonic()
                     self._lockstep_waits += 1
@@ -314,7 +335,8 @@ class SimNode(Node):
         values = {
             'sim_time': f'{self.sim.time:.3f}', 'steps': self._steps, 'real_time_factor': self._rtf,
             'achieved_real_time_factor': f'{self._achieved_rtf:.3f}', 'late_ticks': self._late_ticks,
-            'lockstep': self._lockstep, 'lockstep_waits': self._lockstep_waits,
+            'lockstep': self._lockstep, 'lockstep_barrier': self._barrier_topic or 'cmd_vel',
+            'lockstep_waits': self._lockstep_waits,
             'lockstep_timeouts': self._lockstep_timeouts, 'collisions_total': self.sim.collisions,
             'scan_ms_median': f'{np.median(scan_ms):.3f}' if len(scan_ms) else 'nan',
             'scan_ms_p99': f'{np.percentile(scan_ms, 99):.3f}' if len(scan_ms) else 'nan',

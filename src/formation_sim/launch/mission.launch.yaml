@@ -10,13 +10,19 @@ launch:
 - arg: {name: scenario, default: door_opens, description: 'door_risky | door_safe | door_opens | loop_250m (config/scenarios/<scenario>.yaml)'}
 - arg: {name: robots, default: '3', description: 'number of robots 2..5 (2 line, 3 triangle, 4 square, 5 pentagon)'}
 - arg: {name: real_time_factor, default: '1.0', description: sim seconds per wall second}
-- arg: {name: lockstep, default: 'false', description: sim waits for every robot's cmd_vel after each scan}
+- arg: {name: lockstep, default: 'false', description: "sim holds /clock after each scan until the local planner has answered it (/planning/local_status stamped >= the scan): results independent of CPU load"}
 - arg: {name: seed, default: '0', description: seed of the simulated noise}
 - arg: {name: results_dir, default: results, description: 'directory of <results_dir>/<scenario>/ (summary.json, figures, mission.mcap)'}
 - arg: {name: record, default: 'true', description: record every topic into <results_dir>/<scenario>/mission.mcap}
+- arg: {name: live_view, default: 'false', description: 'serve every topic to Foxglove on ws://127.0.0.1:<live_view_port>'}
+- arg: {name: live_view_port, default: '8765', description: WebSocket port of the live view}
 - arg: {name: figures, default: 'true', description: write the PNG figures at the end}
 - arg: {name: timeout, default: '0.0', description: 'mission time limit [s, sim]; 0 = the scenario file''s'}
+- arg: {name: respawn, default: 'false', description: "restart a robot's observer (and, in the mission, md_ekf and the controllers) respawn_delay after it dies"}
+- arg: {name: respawn_delay, default: '5.0', description: '[s, wall]'}
+- arg: {name: observations_topic, default: observations, description: "observers' output topic under /robotK (fault tests put a lossy relay between it and /robotK/observations)"}
 - arg: {name: wall_timeout, default: '0.0', description: 'mission wall-time limit [s]; 0 = none'}
+- arg: {name: stop_on_collision, default: 'true', description: 'end the mission at the first collision (false: keep running, e.g. under the fuzzer; the collisions still count)'}
 # scenario -> world (a scenario not listed here is a world name itself)
 - let:
     name: world
@@ -31,16 +37,23 @@ launch:
     - {name: seed, value: $(var seed)}
     - {name: real_time_factor, value: $(var real_time_factor)}
     - {name: lockstep, value: $(var lockstep)}
+    - {name: lockstep_barrier, value: /planning/local_status}
+    - {name: observations_topic, value: $(var observations_topic)}
+    - {name: respawn, value: $(var respawn)}
+    - {name: respawn_delay, value: $(var respawn_delay)}
     - {name: spacing, value: '1.65'}   # = mission_config.CONTROL_SPACING (the sim shrinks it where it does not fit)
 - node:
     pkg: formation_localization
     exec: md_ekf
+    respawn: $(var respawn)
+    respawn_delay: $(var respawn_delay)
     name: md_ekf
     output: screen
     param:
     - {from: $(find-pkg-share formation_localization)/config/md_ekf.yaml}
     - {from: $(var scenario_file)}
     - {from: $(var formation_file)}
+    - {name: checkpoint_file, value: $(var results_dir)/$(var scenario)/md_ekf_checkpoint.npz}
     - {name: use_sim_time, value: true}
 - node:
     pkg: formation_planning
@@ -72,6 +85,8 @@ launch:
 - node:
     pkg: formation_control
     exec: leader
+    respawn: $(var respawn)
+    respawn_delay: $(var respawn_delay)
     name: leader
     output: screen
     param:
@@ -82,6 +97,8 @@ launch:
 - node:
     pkg: formation_control
     exec: follower
+    respawn: $(var respawn)
+    respawn_delay: $(var respawn_delay)
     name: follower_robot1
     if: $(eval '$(var robots) > 1')
     output: screen
@@ -94,6 +111,8 @@ launch:
 - node:
     pkg: formation_control
     exec: follower
+    respawn: $(var respawn)
+    respawn_delay: $(var respawn_delay)
     name: follower_robot2
     if: $(eval '$(var robots) > 2')
     output: screen
@@ -106,6 +125,8 @@ launch:
 - node:
     pkg: formation_control
     exec: follower
+    respawn: $(var respawn)
+    respawn_delay: $(var respawn_delay)
     name: follower_robot3
     if: $(eval '$(var robots) > 3')
     output: screen
@@ -118,6 +139,8 @@ launch:
 - node:
     pkg: formation_control
     exec: follower
+    respawn: $(var respawn)
+    respawn_delay: $(var respawn_delay)
     name: follower_robot4
     if: $(eval '$(var robots) > 4')
     output: screen
@@ -138,6 +161,15 @@ launch:
     - {name: use_sim_time, value: true}
 - node:
     pkg: formation_sim
+    exec: live_view
+    name: live_view
+    if: $(var live_view)
+    output: screen
+    param:
+    - {name: port, value: $(var live_view_port)}
+    - {name: use_sim_time, value: true}
+- node:
+    pkg: formation_sim
     exec: mission_monitor
     name: mission_monitor
     output: screen
@@ -152,4 +184,5 @@ launch:
     - {name: figures, value: $(var figures)}
     - {name: timeout_override, value: $(var timeout)}
     - {name: wall_timeout, value: $(var wall_timeout)}
+    - {name: stop_on_collision, value: $(var stop_on_collision)}
     - {name: use_sim_time, value: true}

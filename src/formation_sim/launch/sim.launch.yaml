@@ -6,7 +6,11 @@ launch:
 - arg: {name: robots, default: '3', description: number of robots 1..5}
 - arg: {name: seed, default: '0', description: seed of the simulated noise}
 - arg: {name: real_time_factor, default: '1.0', description: sim seconds per wall second}
-- arg: {name: lockstep, default: 'false', description: sim waits for every robot's cmd_vel after each scan}
+- arg: {name: lockstep, default: 'false', description: sim waits after each scan for lockstep_barrier}
+- arg: {name: lockstep_barrier, default: '', description: "'' = every robot's cmd_vel; else a MissionStatus topic stamped >= the scan"}
+- arg: {name: respawn, default: 'false', description: "restart a robot's observer (and, in the mission, md_ekf and the controllers) respawn_delay after it dies"}
+- arg: {name: respawn_delay, default: '5.0', description: '[s, wall]'}
+- arg: {name: observations_topic, default: observations, description: "where the observers publish (relative to /robotK); a test relay republishes to observations"}
 - arg: {name: spacing, default: '0.0', description: "spawn spacing [m]; 0 = the world's spawn.spacing"}
 - node:
     pkg: formation_sim
@@ -20,6 +24,7 @@ launch:
     - {name: seed, value: $(var seed)}
     - {name: real_time_factor, value: $(var real_time_factor)}
     - {name: lockstep, value: $(var lockstep)}
+    - {name: lockstep_barrier, value: $(var lockstep_barrier)}
     - {name: spacing, value: $(var spacing)}
     - {name: use_sim_time, value: true}
 - node:
@@ -35,9 +40,13 @@ launch:
     pkg: formation_localization
     exec: observer
     name: observer
+    respawn: $(var respawn)
+    respawn_delay: $(var respawn_delay)
     namespace: robot0
     if: $(eval '$(var robots) > 0')
     output: screen
+    remap:
+    - {from: observations, to: $(var observations_topic)}
     param:
     - {from: $(find-pkg-share formation_localization)/config/observer.yaml}
     - {name: robot_id, value: robot0}
@@ -46,9 +55,13 @@ launch:
     pkg: formation_localization
     exec: observer
     name: observer
+    respawn: $(var respawn)
+    respawn_delay: $(var respawn_delay)
     namespace: robot1
     if: $(eval '$(var robots) > 1')
     output: screen
+    remap:
+    - {from: observations, to: $(var observations_topic)}
     param:
     - {from: $(find-pkg-share formation_localization)/config/observer.yaml}
     - {name: robot_id, value: robot1}
@@ -61,9 +74,13 @@ launch:
     pkg: formation_localization
     exec: observer
     name: observer
+    respawn: $(var respawn)
+    respawn_delay: $(var respawn_delay)
     namespace: robot2
     if: $(eval '$(var robots) > 2')
     output: screen
+    remap:
+    - {from: observations, to: $(var observations_topic)}
     param:
     - {from: $(find-pkg-share formation_localization)/config/observer.yaml}
     - {name: robot_id, value: robot2}
@@ -76,9 +93,13 @@ launch:
     pkg: formation_localization
     exec: observer
     name: observer
+    respawn: $(var respawn)
+    respawn_delay: $(var respawn_delay)
     namespace: robot3
     if: $(eval '$(var robots) > 3')
     output: screen
+    remap:
+    - {from: observations, to: $(var observations_topic)}
     param:
     - {from: $(find-pkg-share formation_localization)/config/observer.yaml}
     - {name: robot_id, value: robot3}
@@ -91,9 +112,13 @@ launch:
     pkg: formation_localization
     exec: observer
     name: observer
+    respawn: $(var respawn)
+    respawn_delay: $(var respawn_delay)
     namespace: robot4
     if: $(eval '$(var robots) > 4')
     output: screen
+    remap:
+    - {from: observations, to: $(var observations_topic)}
     param:
     - {from: $(find-pkg-share formation_localization)/config/observer.yaml}
     - {name: robot_id, value: robot4}

@@ -204,3 +204,53 @@ def test_lockstep_holds_sim_until_commands_arrive(monkeypatch):
         rclpy.shutdown()
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def test_lockstep_barrier_waits_for_a_status_stamped_at_the_scan(monkeypatch):
+    """lockstep_barrier: the sim holds after each scan until a MissionStatus stamped >= the scan arrives."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', DOMAIN)
+    import rclpy
+    from formation_msgs.msg import MissionStatus
+    from rclpy.node import Node
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import LaserScan
+
+    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
+    proc = subprocess.Popen([sys.executable, '-m', 'formation_sim.sim_node', '--ros-args', '-p', 'robots:=1',
+                             '-p', 'world:=office_door_opens', '-p', 'real_time_factor:=10.0',
+                             '-p', 'lockstep:=true', '-p', 'lockstep_timeout:=0.5',
+                             '-p', 'lockstep_barrier:=/test/status'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    rclpy.init()
+    node = Node('barrier_probe')
+    try:
+        scans = []
+        node.create_subscription(LaserScan, '/robot0/scan', scans.append, qos_profile_sensor_data)
+        status = node.create_publisher(MissionStatus, '/test/status', 10)
+
+        def scans_in(seconds, answer):
+            start, t0 = len(scans), time.monotonic()
+            while time.monotonic() - t0 < seconds:
+                n = len(scans)
+                rclpy.spin_once(node, timeout_sec=0.05)
+                if answer and len(scans) > n:
+                    msg = MissionStatus()
+                    msg.header.stamp = answer(scans[-1].header.stamp)
+                    status.publish(msg)
+            return len(scans) - start
+
+        t0 = time.monotonic()
+        while not scans and time.monotonic() - t0 < 15.0:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert scans
+        idle = scans_in(2.0, None)                       # one scan per 0.5 s timeout
+        assert 2 <= idle <= 6
+        stale = scans_in(2.0, lambda s: type(s)(sec=max(0, s.sec - 1), nanosec=s.nanosec))  # older: no release
+        assert stale <= 6
+        fresh = scans_in(2.0, lambda s: s)               # stamped at the scan: released at once
+        assert fresh > 3 * max(idle, stale)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        proc.terminate()
+        proc.wait(timeout=10)

@@ -3,16 +3,24 @@
 Whatever the planner or the spring-damper model says, the translational
 speed is scaled down linearly when the clearance in the direction of motion
 falls below ``d_slow`` and set to zero below ``d_stop``. Clearance is the
-distance from the footprint (a disc of ``robot_radius``) to the closest
-scan point inside the swept corridor ahead (or behind, when reversing).
-Turning in place is always allowed (the Pioneer 3-AT is skid-steer).
+smaller of: the distance the footprint (a disc of ``robot_radius``) can
+travel along the arc of the command (constant v, omega) before it touches a
+scan point (a follower swinging towards a wall while it turns is stopped),
+and the clearance in the straight band ahead (radius + ``side_margin``).
+Reversing into space the scan does not cover (``rear_visible`` false: the
+SICK sees the front 180 deg only) is refused: translation stops. Turning in
+place is always allowed (the Pioneer 3-AT is skid-steer; its collision
+footprint is a disc).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
+
+from formation_control.core import se2
 
 
 class GuardState(IntEnum):
@@ -31,6 +39,10 @@ class GuardParams:
     d_slow: float = 0.5          # clearance below which speed is scaled down [m]
     d_stop: float = 0.1          # clearance below which translation stops [m]
     side_margin: float = 0.05    # extra half-width of the swept corridor [m]
+    rear_visible: bool = False   # the scan covers the band behind the robot (else: never reverse) [bool]
+    arc_slow: float = 0.2        # arc clearance below which speed is scaled down (d_stop < arc_slow) [m]
+    horizon: float = 1.0         # arc length checked ahead (>= d_slow) [m]
+    arc_step: float = 0.02       # arc sampling step [m]
 
     def validate(self) -> None:
         """Raise ValueError unless 0 <= d_stop < d_slow and the radius is positive."""
@@ -38,6 +50,10 @@ class GuardParams:
             raise ValueError(f'robot_radius must be > 0, got {self.robot_radius}')
         if not 0.0 <= self.d_stop < self.d_slow:
             raise ValueError(f'need 0 <= d_stop < d_slow, got d_stop={self.d_stop} d_slow={self.d_slow}')
+        if not self.d_stop < self.arc_slow:
+            raise ValueError(f'need d_stop < arc_slow, got d_stop={self.d_stop} arc_slow={self.arc_slow}')
+        if not (self.horizon >= self.d_slow and self.arc_step > 0.0):
+            raise ValueError(f'need horizon >= d_slow and arc_step > 0, got {self.horizon}, {self.arc_step}')
 
 
 def directional_clearance(points: np.ndarray, direction: float, params: GuardParams) -> float:
@@ -60,18 +76,130 @@ def directional_clearance(points: np.ndarray, direction: float, params: GuardPar
     return float(np.min(x[band] - np.sqrt(params.robot_radius ** 2 - y ** 2)))
 
 
+def arc_clearance(points: np.ndarray, v: float, omega: float, params: GuardParams) -> float:
+    """Return the clearance [m] along the arc of (v, omega): the arc length the disc travels before contact.
+
+    points (k,2) in the robot frame. The arc has curvature omega/|v| and is
+    sampled every arc_step up to ``horizon`` (clearance resolution); a point
+    already inside the disc counts only if the motion brings the centre
+    closer to it. inf if nothing is hit within the horizon or v = 0. The
+    straight band (directional_clearance, radius + side_margin) is checked
+    as well by guard_command.
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    points = points[np.all(np.isfinite(points), axis=1)]
+    if v == 0.0 or points.shape[0] == 0:
+        return float('inf')
+    s = np.arange(1, int(np.ceil(params.horizon / params.arc_step)) + 1) * params.arc_step
+    kappa = omega / abs(v)
+    sign = 1.0 if v > 0.0 else -1.0
+    if abs(kappa) < 1e-6:
+        centres = np.stack([sign * s, np.zeros_like(s)], axis=1)
+    else:
+        centres = np.stack([sign * np.sin(kappa * s) / kappa, sign * (1.0 - np.cos(kappa * s)) / kappa], axis=1)
+    # Only points within reach of the swept arc matter (cheap prefilter).
+    reach = params.horizon + params.robot_radius + params.side_margin
+    points = points[np.hypot(points[:, 0], points[:, 1]) < reach]
+    if points.shape[0] == 0:
+        return float('inf')
+    d0 = np.hypot(points[:, 0], points[:, 1])
+    d = np.hypot(points[None, :, 0] - centres[:, None, 0], points[None, :, 1] - centres[:, None, 1])
+    hit = (d < params.robot_radius) & (d < d0[None, :] - 1e-9)
+    rows = np.flatnonzero(np.any(hit, axis=1))
+    if rows.size == 0:
+        return float('inf')
+    return float(s[rows[0]] - params.arc_step)  # the last free arc length
+
+
 def guard_command(v: float, omega: float, points: np.ndarray, params: GuardParams
                   ) -> tuple[float, float, GuardState, float]:
-    """Return (v, omega, state, clearance) after the guard; points (k,2) in the robot frame."""
+    """Return (v, omega, state, clearance) after the guard; points (k,2) in the robot frame.
+
+    Clearance: the smaller of directional_clearance (slowing from d_slow) and arc_clearance (slowing
+    from arc_slow), stop at d_stop; reversing without a
+    rear view (rear_visible false) stops translation (clearance 0).
+    """
     if v == 0.0:
         return v, omega, GuardState.CLEAR, float('inf')
-    clearance = directional_clearance(points, 1.0 if v > 0.0 else -1.0, params)
+    if v < 0.0 and not params.rear_visible:
+        return 0.0, omega, GuardState.STOP, 0.0
+    straight = directional_clearance(points, 1.0 if v > 0.0 else -1.0, params)
+    arc = arc_clearance(points, v, omega, params)
+    clearance = min(straight, arc)
     if clearance <= params.d_stop:
         return 0.0, omega, GuardState.STOP, clearance
-    if clearance < params.d_slow:
-        scale = (clearance - params.d_stop) / (params.d_slow - params.d_stop)
+    # Along the arc the slow-down starts later (arc_slow): heading corrections in a door (arcs grazing a
+    # jamb) must not throttle the robot, a turn swinging into a wall must still be stopped in time.
+    scale = min(1.0, (straight - params.d_stop) / (params.d_slow - params.d_stop),
+                (arc - params.d_stop) / (params.arc_slow - params.d_stop))
+    if scale < 1.0:
         return v * scale, omega, GuardState.SLOW, clearance
     return v, omega, GuardState.CLEAR, clearance
+
+
+def carry_points(points: np.ndarray, pose_then: np.ndarray | None, pose_now: np.ndarray) -> np.ndarray:
+    """Return scan points (k,2) taken at pose_then (3,) expressed in the robot frame at pose_now (3,).
+
+    The SICK runs at 4 Hz: a scan is up to 0.25 s old when the 10 Hz guard
+    uses it, 0.17 m of travel at 0.7 m/s. None (pose unknown): unchanged.
+    """
+    if pose_then is None or points.shape[0] == 0:
+        return points
+    pts3 = np.zeros((points.shape[0], 3))
+    pts3[:, :2] = points
+    return se2.compose(se2.inverse(se2.relative(pose_then, pose_now)), pts3)[:, :2]
+
+
+MAX_SCAN_RANGE = 1000.0  # a LaserScan range_max beyond this is garbage, not a laser [m]
+
+
+def scan_geometry_ok(angle_min: float, angle_increment: float, range_min: float, range_max: float) -> bool:
+    """True when a LaserScan's geometry is finite and 0 <= range_min < range_max <= MAX_SCAN_RANGE."""
+    values = (angle_min, angle_increment, range_min, range_max)
+    return all(math.isfinite(v) for v in values) and 0.0 <= range_min < range_max <= MAX_SCAN_RANGE
+
+
+def disc_outline(centres: np.ndarray, radius, count: int = 24) -> np.ndarray:
+    """Return points (m*count, 2) on the circles of ``radius`` around centres (m,2): teammates' footprints.
+
+    The guard sees teammates as their full collision discs from the state (the
+    laser sees a smaller body, and nothing outside its field of view).
+    """
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    radius = np.broadcast_to(np.asarray(radius, dtype=float), (centres.shape[0],))  # one per centre, or shared
+    a = 2.0 * np.pi * np.arange(count) / count
+    ring = np.stack([np.cos(a), np.sin(a)], axis=1)
+    return (centres[:, None, :] + radius[:, None, None] * ring[None, :, :]).reshape(-1, 2)
+
+
+def teammate_sigma(covariance: np.ndarray, relative: np.ndarray, me: int, k_sigma: float = 2.0) -> np.ndarray:
+    """Return, per other robot, k_sigma x the 1-sigma uncertainty [m] of its position relative to robot ``me``.
+
+    The leader-centric state (paper eq. 1) holds each follower's pose relative to the leader; the
+    position of robot j seen from robot i is x_j - x_i (x_0 = 0), so its covariance is
+    P_jj + P_ii - P_ij - P_ji (2x2 position blocks), plus the lever arm of i's heading uncertainty
+    (distance x sigma_theta_i). The guard inflates each teammate's disc by this: estimated poses a
+    decimetre off otherwise let two discs touch while the guard still saw 0.1 m of clearance.
+    """
+    p = np.asarray(covariance, dtype=float)
+    rel = np.asarray(relative, dtype=float).reshape(-1, 3)
+    m = rel.shape[0]
+
+    def block(a: int, b: int) -> np.ndarray:
+        if a == 0 or b == 0:  # the leader's pose relative to itself is exact
+            return np.zeros((2, 2))
+        return p[3 * a:3 * a + 2, 3 * b:3 * b + 2]
+
+    var_theta = p[3 * me + 2, 3 * me + 2] if me > 0 else 0.0
+    out = []
+    for j in range(m):
+        if j == me:
+            continue
+        c = block(j, j) + block(me, me) - block(j, me) - block(me, j)
+        dist = float(np.hypot(*(rel[j, :2] - rel[me, :2]))) if j > 0 and me > 0 else float(np.hypot(*rel[max(j, me), :2]))
+        sigma = np.sqrt(max(float(np.linalg.eigvalsh(0.5 * (c + c.T))[-1]), 0.0)) + dist * np.sqrt(max(var_theta, 0.0))
+        out.append(k_sigma * sigma)
+    return np.array(out)
 
 
 def scan_to_points(ranges: np.ndarray, angle_min: float, angle_increment: float,

@@ -65,3 +65,40 @@ def jacobian_inverse(a: np.ndarray) -> np.ndarray:
     return np.array([[-c, -s, s * x - c * y],
                      [s, -c, c * x + s * y],
                      [0.0, 0.0, -1.0]])
+
+
+def interpolate_pose(stamps: np.ndarray, poses: np.ndarray, t: float) -> np.ndarray | None:
+    """Return the pose (3,) at time t, linear between the stamped poses (m,) / (m,3) (angle wrapped).
+
+    Clamped to the first/last pose outside their span; None if there is none.
+    Used to give a scan the robot pose of its own stamp (not of whatever state
+    was the latest when it arrived: under load that differed by 0.1-0.3 s).
+    """
+    stamps = np.asarray(stamps, dtype=float)
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    if stamps.size == 0:
+        return None
+    k = int(np.searchsorted(stamps, t))
+    if k <= 0:
+        return poses[0].copy()
+    if k >= stamps.size:
+        return poses[-1].copy()
+    a, b = poses[k - 1], poses[k]
+    f = (t - stamps[k - 1]) / max(stamps[k] - stamps[k - 1], 1e-9)
+    out = a + f * (b - a)
+    out[2] = wrap_angle(a[2] + f * wrap_angle(b[2] - a[2]))
+    return out
+
+
+def pose_from_history(history, stamp: float, fallback: np.ndarray | None, slack: float = 0.5) -> np.ndarray | None:
+    """Return the pose at ``stamp`` interpolated in a history of (stamp, pose) pairs, oldest first.
+
+    ``fallback`` when the history is empty or the stamp lies more than ``slack`` [s] outside it (a
+    controller looks up where it was when a scan was taken: the leader's and the followers' guard).
+    """
+    if not history:
+        return fallback
+    stamps = np.array([t for t, _ in history])
+    if not stamps[0] - slack <= stamp <= stamps[-1] + slack:
+        return fallback
+    return interpolate_pose(stamps, np.array([q for _, q in history]), stamp)

@@ -61,7 +61,7 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
                        obstacles: Callable[[float], np.ndarray] | None = None,
                        params: SpringDamperParams = SpringDamperParams(),
                        leader_params: LeaderParams = LeaderParams(),
-                       guard: GuardParams = GuardParams(),
+                       guard: GuardParams = GuardParams(rear_visible=True),  # ideal full-circle scans
                        sensor_range: float = 4.0, moving_lag: int = 4) -> SimulationResult:
     """Simulate the closed loop for ``duration`` [s]; path None keeps the leader still.
 

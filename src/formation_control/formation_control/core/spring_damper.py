@@ -64,10 +64,12 @@ class SpringDamperParams:
     k_moving: float = 0.8             # moving-obstacle repulsion gain [N m]
     moving_speed: float = 0.25        # apparent point speed above which a point is moving [m/s]
     moving_min_shift: float = 0.06    # ... but never below this displacement between scans [m]
+    moving_memory: float = 0.0        # a point seen moving keeps its place flagged this long [s] (0: off)
+    moving_memory_radius: float = 0.3  # ... within this radius [m] (a standing person's outline)
     side_weight: float = 0.3          # weight of obstacle points abeam/behind vs. ahead [1]
     repulsion_sectors: int = 12       # angular sectors, one closest point each [1]
     k_robot_repulsion: float = 1.5    # robot-robot repulsion gain [N m]
-    robot_influence: float = 0.8      # robot-robot clearance beyond which no repulsion [m]
+    robot_influence: float = 0.8      # robot-robot disc gap beyond which no repulsion [m] (centres 2r + this)
     yield_shift: float = 0.5          # a higher-id robot yields: its neighbour is seen this far ahead [m]
     robot_radius: float = 0.4         # footprint disc [m]: half diagonal of the 0.626 x 0.505 m body
     width_margin: float = 0.25        # clearance kept to a side obstacle when the shape narrows [m]
@@ -77,8 +79,9 @@ class SpringDamperParams:
     blend_rate_up: float = 0.15       # max rate of recovering the shape [1/s]
     k_heading: float = 1.0            # heading gain towards the virtual velocity [1/s]
     u_rest: float = 0.01              # virtual speed below which the robot aligns with the leader [m/s]
+    omega_behind: float = 0.3         # yaw-rate limit while u is behind a robot that may not reverse [rad/s]
     v_max: float = 0.7                # Pioneer 3-AT forward speed limit [m/s] (FACTS.md)
-    v_reverse_max: float = 0.3        # reverse speed limit [m/s]
+    v_reverse_max: float = 0.3        # reverse speed limit [m/s]; 0 in the nodes' YAML (SICK: rear unseen)
     omega_max: float = np.deg2rad(140.0)  # yaw-rate limit [rad/s] (FACTS.md)
     a_max: float = 0.5                # linear acceleration limit [m/s^2]
     alpha_max: float = 1.75           # angular acceleration limit [rad/s^2] (ARIA RotAccel 100 deg/s^2)
@@ -266,6 +269,51 @@ def moving_points(points: np.ndarray, previous_points: np.ndarray, increment: np
     return dist > max(params.moving_speed * dt, params.moving_min_shift)
 
 
+def near_points(points: np.ndarray, remembered: np.ndarray, radius: float) -> np.ndarray:
+    """Return a mask (k,) of points (k,2) within ``radius`` of any remembered point (p,2), same frame.
+
+    Keeps a person flagged as moving after they stop (people in the sim and in
+    offices pause for a robot in front of them): the robot keeps giving them
+    the moving-obstacle room instead of waiting face to face with them.
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    remembered = np.asarray(remembered, dtype=float).reshape(-1, 2)
+    if points.shape[0] == 0 or remembered.shape[0] == 0:
+        return np.zeros(points.shape[0], dtype=bool)
+    from scipy.spatial import cKDTree  # local: only this path needs scipy
+    dist, _ = cKDTree(remembered).query(points, k=1)
+    return dist <= radius
+
+
+class MovingMemory:
+    """Map-frame points recently seen moving, forgotten after ``duration`` [s] (see near_points)."""
+
+    def __init__(self, duration: float, radius: float, max_range: float = 2.0, max_entries: int = 200) -> None:
+        self.duration, self.radius, self.max_entries = float(duration), float(radius), int(max_entries)
+        self.max_range = float(max_range)
+        self._entries: list[tuple[float, np.ndarray]] = []
+
+    def update(self, t: float, points_map: np.ndarray, moving: np.ndarray | None,
+               ranges: np.ndarray | None = None) -> np.ndarray | None:
+        """Remember points_map[moving] at time t; return moving OR near a remembered point (k,) (None: None).
+
+        Only moving points closer than max_range (ranges (k,) from the robot; None: all) are remembered:
+        far static points flagged by a timing error while the robot turns (error ~ range x turn) are not.
+        """
+        self._entries = [(te, p) for te, p in self._entries if 0.0 <= t - te <= self.duration]
+        if moving is None:
+            return None
+        moving = np.asarray(moving, dtype=bool)
+        keep = moving if ranges is None else moving & (np.asarray(ranges) < self.max_range)
+        if np.any(keep):
+            self._entries.append((t, np.asarray(points_map, dtype=float)[keep]))
+            del self._entries[:-self.max_entries]
+        if not self._entries or self.duration <= 0.0:
+            return moving
+        remembered = np.concatenate([p for _, p in self._entries])
+        return moving | near_points(points_map, remembered, self.radius)
+
+
 def robot_repulsion(positions: np.ndarray, leader_heading: float, params: SpringDamperParams) -> np.ndarray:
     """Return the robot-robot repulsion (n,2) [N]; the higher id yields (sees the lower id shifted ahead).
 
@@ -303,6 +351,11 @@ def saturate_command(v: float, omega: float, previous: np.ndarray, dt: float,
     clamped = False
     if not (np.isfinite(v) and np.isfinite(omega)):
         v, omega, clamped = 0.0, 0.0, True
+    if v < 0.0 and params.v_reverse_max <= 0.0:
+        # No reverse at all: drop the backward part only. Scaling (v, omega) together to keep the
+        # curvature would zero omega as well, and a robot whose virtual velocity points a hair
+        # behind it could then never turn towards its goal (the leader stood still at the door).
+        v, clamped = 0.0, True
     v_lim = params.v_max if v >= 0.0 else params.v_reverse_max
     scale = min(1.0, v_lim / max(abs(v), EPS_DISTANCE), params.omega_max / max(abs(omega), EPS_DISTANCE))
     if scale < 1.0:
@@ -342,15 +395,24 @@ def force_to_unicycle(force: np.ndarray, pose: np.ndarray, virtual_velocity: np.
     speed = float(np.hypot(u[0], u[1]))
     c, s = np.cos(pose[2]), np.sin(pose[2])
     v = c * u[0] + s * u[1]
+    behind = False
     if speed > params.u_rest:
         # Always turn the front towards u: a robot that reversed would otherwise keep reversing.
         err = float(se2.wrap_angle(np.arctan2(u[1], u[0]) - pose[2]))
+        behind = params.v_reverse_max <= 0.0 and abs(err) > 0.5 * np.pi
     elif rest_heading is not None:
         err = float(se2.wrap_angle(rest_heading - pose[2]))
     else:
         err = 0.0
     omega_brake = np.sqrt(2.0 * params.alpha_max * abs(err))
     omega = float(np.clip(params.k_heading * err, -omega_brake, omega_brake))
+    if speed > params.u_rest and behind:
+        # No reverse (the rear is unseen): u behind the robot stops it and turns it round only slowly, so
+        # a brief pull from behind (repulsion jitter next to a person) is waited out, a lasting one (its
+        # slot behind it) is not. Turning round at full rate made followers spin next to a person; not
+        # turning at all left one facing away from its slot for good (corridor entrance, formation_sim).
+        v = 0.0
+        omega = float(np.clip(omega, -params.omega_behind, params.omega_behind))
     v, omega, clamped = saturate_command(v, omega, previous, dt, params)
     return v, omega, clamped, u
 

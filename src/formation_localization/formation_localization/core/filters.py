@@ -20,9 +20,14 @@ Updates (only the update differs between filters):
   re-evaluated at the previous posterior (the linearisation point of z_{k-1}).
   The current observations y_E (augmented state, paper eq. 3, P = blkdiag(P_R,
   P_E)) enter through H_E P_E H_Eᵀ: with a block-diagonal P this is identical to
-  carrying y_E in the state (tested). As in the paper, the previous step's
-  observation noise is not part of w (the whitened sequence keeps only Γ v and
-  G_F n_k).
+  carrying y_E in the state (tested). The paper's w keeps only Γ v and G_F n_k,
+  although r_k also holds -Λ ε_{k-1}, the previous observations' white noise; the
+  ``md_variant`` (``md_update``) decides: 'previous_noise' (default) adds its
+  covariance, 'augmented' also its posterior mean and cross-covariance with the
+  state (exact in the linear case), 'paper' leaves it out (over-confident once
+  the map noise differences out: the live door_opens replay, README).
+  Observations of one scan may share a common error (``Pairings.offset/group``:
+  the SICK's range offset): their cross-covariances enter H_E P_E H_Eᵀ.
   Steps the paper leaves open:
   * first step, or no pairings at the previous update: plain update (as ekf).
   * the paired set changes: eq. 7 is evaluated with the full sets, F_C =
@@ -61,7 +66,8 @@ from formation_localization.core.features import StochasticMap
 from formation_localization.core.measurement import linearized_measurement
 
 FILTERS = ('ekf', 'md_ekf', 'schmidt')
-MD_VARIANTS = ('paper', 'previous_noise', 'regularised')
+MD_VARIANTS = ('augmented', 'paper', 'previous_noise', 'regularised')
+DEFAULT_MD_VARIANT = 'previous_noise'
 
 
 # ----------------------------------------------------------------- paper equations
@@ -149,23 +155,33 @@ def joseph_update(p: np.ndarray, h: np.ndarray, r: np.ndarray, k: np.ndarray,
 
 
 def plain_update(p: np.ndarray, nu: np.ndarray, h_r: np.ndarray, g_f: np.ndarray, p_f: np.ndarray,
-                 r_e: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Return (dx, P⁺, NIS) of the EKF update with white map noise R = G_F P_F G_Fᵀ + H_E P_E H_Eᵀ (paper eq. 5)."""
+                 r_e: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, 'ObservationNoisePosterior']:
+    """Return (dx, P⁺, NIS, posterior of ε) of the EKF update with white map noise (paper eq. 5).
+
+    R = G_F P_F G_Fᵀ + H_E P_E H_Eᵀ.
+    """
     r = g_f @ p_f @ g_f.T + r_e
     s = h_r @ p @ h_r.T + r
     s = 0.5 * (s + s.T)
     k = np.linalg.solve(s, (p @ h_r.T).T).T
     nis = float(nu @ np.linalg.solve(s, nu))
-    return k @ nu, joseph_update(p, h_r, r, k), nis
+    return k @ nu, joseph_update(p, h_r, r, k), nis, observation_noise_posterior(k, s, nu, r_e)
 
 
 def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndarray, h_r_k1: np.ndarray,
               g_k: np.ndarray, g_k1: np.ndarray, r_e: np.ndarray, f_k1: np.ndarray, q_k1: np.ndarray,
               p_m_k: np.ndarray, p_m_kk1: np.ndarray, p_m_k1: np.ndarray, r_e_k1: np.ndarray | None = None,
-              variant: str = 'paper') -> tuple[np.ndarray, np.ndarray, float]:
-    """Return (dx, P⁺, NIS) of the MD-EKF update (paper eqs. 6-14) for linearised data of steps k-1 and k.
+              variant: str = 'paper', prev_obs: 'ObservationNoisePosterior | None' = None
+              ) -> tuple[np.ndarray, np.ndarray, float, 'ObservationNoisePosterior']:
+    """Return (dx, P⁺, NIS, posterior of ε_k) of the MD-EKF update (paper eqs. 6-14), linearised data of k-1 and k.
 
-    variant 'paper' (default): eqs. 6-14 as published (the k-1 observation noise is not in w_k);
+    variant 'paper': eqs. 6-14 as published (the k-1 observation noise is not in w_k);
+    'augmented': the k-1 observation noise ε_{k-1} (in ν_{k-1}, hence in r_k as -Λ ε_{k-1}) is
+    kept as an augmented state (paper eq. 3 carried over one step): ``prev_obs`` = (ε̂, R⁺, D), its
+    posterior mean and covariance after the k-1 update and its cross-covariance with the predicted
+    state (``ObservationNoisePosterior``). The innovation is r_k + Λ ε̂, Λ R⁺ Λᵀ is added to the
+    noise and C becomes C - D Λᵀ. Exact for a linear system whose observations carry white noise
+    at both steps (tested against joint conditioning);
     'previous_noise': adds Λ H_E P_E,k-1 H_Eᵀ Λᵀ to P_w; 'regularised': Λ regresses the whole
     k noise (map + observations) on the whole k-1 noise. All three coincide when P_E,k-1 = 0.
 
@@ -193,9 +209,37 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
         if variant == 'previous_noise' and r_e_k1 is not None:
             noise = noise + lam @ r_e_k1 @ lam.T
     c = correlation_term(q_k1, lam, h_r_k1, f_k1)
+    if variant == 'augmented' and prev_obs is not None:
+        r = r + lam @ prev_obs.mean  # E[-Λ ε_{k-1} | past] = -Λ ε̂
+        noise = noise + lam @ prev_obs.covariance @ lam.T
+        c = c - prev_obs.cross @ lam.T  # Cov(e_R, -Λ ε_{k-1})
     k, s = md_gain(p, h_star, noise, c)  # eq. 14
     nis = float(r @ np.linalg.solve(s, r))
-    return k @ r, joseph_update(p, h_star, noise, k, c), nis
+    return k @ r, joseph_update(p, h_star, noise, k, c), nis, observation_noise_posterior(k, s, r, r_e)
+
+
+@dataclass
+class ObservationNoisePosterior:
+    """Posterior of one update's observation noise ε = H_E e_E (paper eq. 3's y_E block), kept one step.
+
+    mean ε̂ (d,), covariance R⁺ (d, d), cross = Cov(e_R, ε) (3m, d); the prediction maps cross with F.
+    """
+
+    mean: np.ndarray
+    covariance: np.ndarray
+    cross: np.ndarray
+
+
+def observation_noise_posterior(k: np.ndarray, s: np.ndarray, innovation: np.ndarray, r_e: np.ndarray
+                                ) -> ObservationNoisePosterior:
+    """Return ε̂ = R_E S⁻¹ y, R⁺ = R_E - R_E S⁻¹ R_E, Cov(e_R⁺, ε) = -K R_E for an update with innovation y.
+
+    The innovation contains ε with unit gain (Cov(y, ε) = R_E) and the prior error does not (plain
+    and differenced update alike): the augmented-state update of the y_E block (paper eq. 3).
+    """
+    s_inv_r = np.linalg.solve(s, r_e)
+    cov = r_e - r_e @ s_inv_r
+    return ObservationNoisePosterior(s_inv_r.T @ innovation, 0.5 * (cov + cov.T), -k @ r_e)
 
 
 def check_covariance(p: np.ndarray) -> str:
@@ -215,24 +259,34 @@ def check_covariance(p: np.ndarray) -> str:
 
 @dataclass
 class Pairings:
-    """K paired observations: robot (K,), obs types (K,), params (K,2), covs (K,2,2), map feature (K,)."""
+    """K paired observations: robot (K,), obs types (K,), params (K,2), covs (K,2,2), map feature (K,).
+
+    Optional ``offset`` (K, 2) and ``group`` (K,): observations of one group (one scan) share a
+    common error offset_j * b, b ~ N(0, 1) (the range offset, core.range_offset), already part of
+    each own covariance; ``_linearise`` adds the cross-covariances offset_j offset_lᵀ within a group.
+    """
 
     robot: np.ndarray
     types: np.ndarray
     params: np.ndarray
     covariances: np.ndarray
     feature: np.ndarray
+    offset: np.ndarray | None = None
+    group: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.robot.size)
 
     @staticmethod
-    def from_association(obs, pairing: np.ndarray) -> 'Pairings':
+    def from_association(obs, pairing: np.ndarray, offset: np.ndarray | None = None,
+                         group: np.ndarray | None = None) -> 'Pairings':
         """Return the pairings of an Observations object and a pairing array (-1 = unpaired)."""
         sel = np.nonzero(pairing >= 0)[0]
         fs = obs.features
         return Pairings(obs.robot[sel].astype(int), fs.types[sel], fs.params[sel],
-                        fs.covariances[sel], pairing[sel].astype(int))
+                        fs.covariances[sel], pairing[sel].astype(int),
+                        None if offset is None else np.asarray(offset, float)[sel],
+                        None if group is None else np.asarray(group, int)[sel])
 
 
 @dataclass
@@ -254,6 +308,7 @@ class _Previous:
 
     x_post: np.ndarray
     pairings: Pairings
+    obs_noise: 'ObservationNoisePosterior | None' = None  # ε_{k-1}; its cross is propagated by every prediction
 
 
 @dataclass
@@ -265,6 +320,27 @@ class _Linearisation:
     feats: np.ndarray  # (F,) unique map feature indices
     cols: np.ndarray  # (2F,) map columns of the unique features
     dof: int = field(default=0)
+
+
+def common_offset_covariance(columns: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """Return the (2K, 2K) cross-covariance c_j c_lᵀ between observations j ≠ l of the same group.
+
+    ``columns`` (K, 2): each observation's response to its group's unit common error (the
+    observer already put c_j c_jᵀ into the observation's own covariance, so the diagonal
+    blocks are left out). With Σ_j ⪰ c_j c_jᵀ (core.range_offset.fit_to_covariances) the sum
+    blkdiag(Σ_j) + this is the exact covariance blkdiag(Σ_j - c_j c_jᵀ) + C Cᵀ, PSD.
+    """
+    k = columns.shape[0]
+    _, gid = np.unique(group, return_inverse=True)
+    c = np.zeros((2 * k, gid.max() + 1))
+    c[2 * np.arange(k), gid] = columns[:, 0]
+    c[2 * np.arange(k) + 1, gid] = columns[:, 1]
+    full = c @ c.T
+    blocks = np.einsum('ki,kj->kij', columns, columns)
+    for j in range(2):
+        for i in range(2):
+            full[2 * np.arange(k) + j, 2 * np.arange(k) + i] -= blocks[:, j, i]
+    return full
 
 
 def _linearise(x_r: np.ndarray, pairings: Pairings, stochastic_map: StochasticMap) -> _Linearisation:
@@ -283,6 +359,8 @@ def _linearise(x_r: np.ndarray, pairings: Pairings, stochastic_map: StochasticMa
     for j in range(2):
         for i in range(2):
             r_e[2 * np.arange(k) + j, 2 * np.arange(k) + i] = blocks[:, j, i]
+    if pairings.offset is not None and pairings.group is not None and k:
+        r_e = r_e + common_offset_covariance(np.einsum('kij,kj->ki', h_e, pairings.offset), pairings.group)
     cols = np.stack([2 * feats, 2 * feats + 1], axis=1).reshape(-1)
     return _Linearisation(nu.reshape(-1), h_r.reshape(2 * k, -1), g_f, r_e, feats, cols, 2 * k)
 
@@ -291,7 +369,7 @@ class FormationFilter:
     """Leader-centric formation filter; ``name`` selects the update (ekf, md_ekf, schmidt)."""
 
     def __init__(self, name: str, x_r: np.ndarray, p_r: np.ndarray, stochastic_map: StochasticMap,
-                 md_variant: str = 'paper') -> None:
+                 md_variant: str = DEFAULT_MD_VARIANT) -> None:
         if name not in FILTERS:
             raise ValueError(f'unknown filter {name!r}; expected one of {", ".join(FILTERS)}')
         if md_variant not in MD_VARIANTS:
@@ -331,6 +409,8 @@ class FormationFilter:
             return UpdateResult(False, f'predict: {reason}')
         self.x, self.p = x_new, p_new
         self.p_rm = f @ self.p_rm
+        if self._previous is not None and self._previous.obs_noise is not None:
+            self._previous.obs_noise.cross = f @ self._previous.obs_noise.cross
         self._f_acc = f @ self._f_acc
         self._q_acc = f @ self._q_acc @ f.T + q
         return UpdateResult(True, mode='predict')
@@ -354,19 +434,19 @@ class FormationFilter:
         ms = 1e3 * (time.perf_counter() - t0)
         if x_new is None:
             return UpdateResult(False, str(extra), matched=len(pairings), update_ms=ms)
-        p_new, nis, mode, p_rm_new = extra
+        p_new, nis, mode, p_rm_new, obs_noise = extra
         reason = check_covariance(p_new) or ('' if np.all(np.isfinite(x_new)) else 'state not finite')
         if reason:
             return UpdateResult(False, f'update: {reason}', matched=len(pairings), mode=mode, update_ms=ms)
         self.x, self.p = x_new, p_new
         if p_rm_new is not None:
             self.p_rm = p_rm_new
-        self._previous = _Previous(self.x.copy(), pairings)
+        self._previous = _Previous(self.x.copy(), pairings, obs_noise)
         self._f_acc = np.eye(self.x.size)
         self._q_acc = np.zeros_like(self.p)
         return UpdateResult(True, '', nis, lin.dof, len(pairings), mode, 1e3 * (time.perf_counter() - t0))
 
-    # -- updates return (x_new, (P_new, nis, mode, P_RM_new)) or (None, reason)
+    # -- updates return (x_new, (P_new, nis, mode, P_RM_new, Cov(e⁺, ε_k))) or (None, reason)
 
     def _apply(self, dx: np.ndarray) -> np.ndarray:
         x = self.x + dx
@@ -375,18 +455,18 @@ class FormationFilter:
 
     def _update_plain(self, lin: _Linearisation):
         p_f = self.map.joint_covariance[np.ix_(lin.cols, lin.cols)]
-        dx, p_new, nis = plain_update(self.p, lin.nu, lin.h_r, lin.g_f, p_f, lin.r_e)
-        return self._apply(dx), (p_new, nis, 'plain', None)
+        dx, p_new, nis, obs_noise = plain_update(self.p, lin.nu, lin.h_r, lin.g_f, p_f, lin.r_e)
+        return self._apply(dx), (p_new, nis, 'plain', None, obs_noise)
 
     def _update_md(self, lin: _Linearisation):
         prev = self._previous
         lin1 = _linearise(prev.x_post, prev.pairings, self.map)
         pm = self.map.joint_covariance
-        dx, p_new, nis = md_update(self.p, lin.nu, lin1.nu, lin.h_r, lin1.h_r, lin.g_f, lin1.g_f, lin.r_e,
-                                   self._f_acc, self._q_acc, pm[np.ix_(lin.cols, lin.cols)],
-                                   pm[np.ix_(lin.cols, lin1.cols)], pm[np.ix_(lin1.cols, lin1.cols)],
-                                   lin1.r_e, self.md_variant)
-        return self._apply(dx), (p_new, nis, 'differenced', None)
+        dx, p_new, nis, obs_noise = md_update(self.p, lin.nu, lin1.nu, lin.h_r, lin1.h_r, lin.g_f, lin1.g_f, lin.r_e,
+                                      self._f_acc, self._q_acc, pm[np.ix_(lin.cols, lin.cols)],
+                                      pm[np.ix_(lin.cols, lin1.cols)], pm[np.ix_(lin1.cols, lin1.cols)],
+                                      lin1.r_e, self.md_variant, prev.obs_noise)
+        return self._apply(dx), (p_new, nis, 'differenced', None, obs_noise)
 
     def _update_schmidt(self, lin: _Linearisation):
         pm = self.map.joint_covariance
@@ -403,7 +483,7 @@ class FormationFilter:
                  + k @ lin.r_e @ k.T)
         p_new = 0.5 * (p_new + p_new.T)
         p_rm_new = a @ self.p_rm + b @ pm[lin.cols, :]
-        return self._apply(k @ lin.nu), (p_new, nis, 'consider', p_rm_new)
+        return self._apply(k @ lin.nu), (p_new, nis, 'consider', p_rm_new, None)
 
 
 def nees(x_true: np.ndarray, x_est: np.ndarray, p: np.ndarray) -> float:

@@ -17,13 +17,24 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from formation_control.core import formation_model as fm
+from formation_localization.core.checkpoint import Checkpoint
 from formation_localization.core.association import Observations, associate, stack_observations
-from formation_localization.core.features import FeatureSet, StochasticMap
-from formation_localization.core.filters import FormationFilter, Pairings, UpdateResult
+from formation_localization.core.features import POINT, FeatureSet, StochasticMap
+from formation_localization.core.filters import DEFAULT_MD_VARIANT, FormationFilter, Pairings, UpdateResult
 from formation_localization.core.fusion import FusedView, fuse_features
+from formation_localization.core.range_offset import fit_to_covariances, offset_gains
 from formation_localization.core.validation import InputError, check_robot, check_stamp, checked_map
 
 ODOM_HISTORY = 200  # odometry poses kept per robot [1]
+
+
+def concatenate_feature_sets(sets: list[FeatureSet]) -> FeatureSet:
+    """Return one FeatureSet with the features of ``sets`` in order."""
+    if len(sets) == 1:
+        return sets[0]
+    return FeatureSet(np.concatenate([s.types for s in sets]), np.concatenate([s.params for s in sets]),
+                      np.concatenate([s.covariances for s in sets]), np.concatenate([s.endpoints for s in sets]),
+                      np.concatenate([s.ids for s in sets]))
 
 
 @dataclass
@@ -32,6 +43,7 @@ class PipelineConfig:
 
     robot_ids: list[str]
     filter_name: str = 'md_ekf'
+    md_variant: str = DEFAULT_MD_VARIANT
     initial_state: np.ndarray | None = None  # x_R (3m,)
     initial_sigma: tuple[float, float, float] = (0.1, 0.1, 0.05)  # [m, m, rad]
     odom_sigma_fixed: tuple[float, float, float] = (0.005, 0.005, 0.003)  # per cycle floor [m, m, rad]
@@ -41,6 +53,13 @@ class PipelineConfig:
     gather_window: float = 0.15  # observations within this of the batch stamp belong to it [s]
     gather_deadline: float = 0.3  # process a batch this long after its first arrival [s]
     max_future: float = 0.5  # [s]
+    # 1 sigma of the range offset common to one scan, per sensor (observation message ``sensor``) [m];
+    # must equal the observers' range_bias_sigma. Sensors not listed: no common offset.
+    range_bias_sigma: dict = field(default_factory=dict)
+    # Corners are intersections of two lines of the same message: paired and fused, but only
+    # used in the filter update when this is true (they would count their lines' noise twice).
+    update_with_corners: bool = False
+    stale_after: float = 1.0  # a robot whose newest observation is older than this is reported stale [s]
 
 
 @dataclass
@@ -54,6 +73,7 @@ class CycleResult:
     missing_robots: list[str]
     fused: FusedView
     timings_ms: dict = field(default_factory=dict)
+    missing_sensors: list[str] = field(default_factory=list)  # '<robot>/<sensor>' seen before, absent now
 
 
 class LeaderPipeline:
@@ -74,9 +94,55 @@ class LeaderPipeline:
         self.rejected: Counter = Counter()
         self.last_update: float | None = None
         self._odom: list[deque] = [deque(maxlen=ODOM_HISTORY) for _ in range(m)]
-        self._odom_at_cycle: list[np.ndarray | None] = [None] * m
+        # REP 105: each robot's odom frame starts at its initial pose, so the first prediction
+        # integrates the odometry from the origin (a restart replaces this with its checkpoint's).
+        self._odom_at_cycle: list[np.ndarray | None] = [np.zeros(3) for _ in range(m)]
         self._batches: dict[float, dict] = {}
+        self._sensors: list[set] = [set() for _ in range(m)]  # sensors each robot has reported
+        self._heard: list[dict[str, float]] = [{} for _ in range(m)]  # newest plausible stamp per sensor
+        self.last_observation: list[float | None] = [None] * m  # newest accepted observation stamp per robot
         self.last_result: CycleResult | None = None
+        self._restored_p_rm: np.ndarray | None = None  # a checkpoint's map cross-covariance, until the map is set
+        self.restored_stamp: float | None = None  # stamp of the checkpoint this pipeline resumed from
+        self.discarded_checkpoint = False
+        self._fresh_start = (self.x0.copy(), self.p0.copy())
+
+    # ---------------------------------------------------------------- restart
+
+    def checkpoint(self) -> Checkpoint | None:
+        """Snapshot for a restart (core/checkpoint.py); None before the first cycle."""
+        if self.filter is None or self.last_update is None or any(o is None for o in self._odom_at_cycle):
+            return None
+        return Checkpoint(list(self.config.robot_ids), self.last_update, self.filter.x.copy(), self.filter.p.copy(),
+                          self.filter.p_rm.copy(), np.array(self._odom_at_cycle, dtype=float))
+
+    def restore(self, ck: Checkpoint) -> str:
+        """Resume from a checkpoint of the same formation; return '' or why it cannot be used."""
+        if ck.robot_ids != list(self.config.robot_ids):
+            return f'robots {ck.robot_ids} differ from {self.config.robot_ids}'
+        self._fresh_start = (self.x0.copy(), self.p0.copy())
+        self.restored_stamp = ck.stamp
+        self.x0, self.p0 = ck.x.copy(), ck.p.copy()
+        self._odom_at_cycle = [row.copy() for row in ck.odom]
+        self.last_update = ck.stamp
+        self._restored_p_rm = ck.p_rm
+        if self.filter is not None:
+            self.filter.x, self.filter.p = ck.x.copy(), ck.p.copy()
+            self.set_map(self.map)
+        return ''
+
+    def discard_restore(self) -> None:
+        """Odometry older than the checkpoint: a new run (time started again), not a restart."""
+        x0, p0 = self._fresh_start
+        self.x0, self.p0 = x0, p0
+        self._odom_at_cycle = [np.zeros(3) for _ in self.config.robot_ids]
+        self.last_update = None
+        self.restored_stamp = None
+        self.discarded_checkpoint = True
+        self._restored_p_rm = None
+        if self.filter is not None:
+            self.filter.x, self.filter.p = x0.copy(), p0.copy()
+            self.filter.set_map(self.map)
 
     # ---------------------------------------------------------------- inputs
 
@@ -93,13 +159,21 @@ class LeaderPipeline:
             return self.reject(exc.reason)
         self.map = stochastic_map
         if self.filter is None:
-            self.filter = FormationFilter(self.config.filter_name, self.x0, self.p0, stochastic_map)
+            self.filter = FormationFilter(self.config.filter_name, self.x0, self.p0, stochastic_map,
+                                          self.config.md_variant)
         else:
             self.filter.set_map(stochastic_map)
+        restored = self._restored_p_rm
+        if restored is not None and restored.shape == self.filter.p_rm.shape:
+            self.filter.p_rm = restored.copy()  # the same map again after a restart: keep the cross-covariance
+        self._restored_p_rm = None
         return ''
 
     def add_odometry(self, robot_id: str, stamp: float, pose: np.ndarray, now: float | None = None) -> str:
         """Store an odometry pose [x, y, yaw] in the robot's odom frame; return '' or the reason."""
+        if self.restored_stamp is not None and self.last_result is None and np.isfinite(stamp) \
+                and stamp < self.restored_stamp - 1e-6:
+            self.discard_restore()
         try:
             i = check_robot(robot_id, self.config.robot_ids)
             check_stamp(stamp, None, now, self.config.max_future)
@@ -114,10 +188,20 @@ class LeaderPipeline:
         hist.append((stamp, pose))
         return ''
 
-    def add_observations(self, robot_id: str, stamp: float, features: FeatureSet, now: float | None = None) -> str:
-        """Queue one robot's (validated) features of one scan; return '' or the reason."""
+    def add_observations(self, robot_id: str, stamp: float, features: FeatureSet, now: float | None = None,
+                         sensor: str = '') -> str:
+        """Queue one robot's (validated) features of one scan of ``sensor``; return '' or the reason.
+
+        A robot with several lasers sends one message per laser and scan; a batch waits for
+        every sensor of every robot heard within ``stale_after`` of the batch stamp (or for its
+        deadline). A message rejected as too old still tells that its sensor is alive again, so a
+        restarted robot is waited for from its next scan on.
+        """
         try:
             i = check_robot(robot_id, self.config.robot_ids)
+            check_stamp(stamp, None, now, self.config.max_future)
+            heard = self._heard[i]
+            heard[sensor] = max(stamp, heard.get(sensor, stamp))
             check_stamp(stamp, self.last_update, now, self.config.max_future)
         except InputError as exc:
             return self.reject(exc.reason)
@@ -129,17 +213,44 @@ class LeaderPipeline:
         if key is None:
             key = stamp
             self._batches[key] = {'first': time.monotonic() if now is None else now, 'obs': {}}
-        self._batches[key]['obs'][i] = features
+        self._batches[key]['obs'].setdefault(i, {})[sensor] = features
+        self._sensors[i].add(sensor)
+        self.last_observation[i] = stamp if self.last_observation[i] is None else max(self.last_observation[i], stamp)
         return ''
 
+    def robot_status(self, now: float | None) -> dict[str, str]:
+        """Return, per configured robot, 'ok', 'never' (no observation accepted yet) or 'stale <age> s'.
+
+        Ages are in the stamps' clock (sim time under use_sim_time); without ``now`` only 'never' is told.
+        """
+        out = {}
+        for rid, last in zip(self.config.robot_ids, self.last_observation):
+            if last is None:
+                out[rid] = 'never'
+            elif now is not None and now - last > self.config.stale_after:
+                out[rid] = f'stale {now - last:.1f} s'
+            else:
+                out[rid] = 'ok'
+        return out
+
     # ---------------------------------------------------------------- cycle
+
+    def expected_sensors(self, i: int, stamp: float) -> set[str]:
+        """Sensors of robot i a batch at ``stamp`` waits for: those heard within stale_after of it.
+
+        A dead robot (or laser) is not waited for once it has been silent for stale_after, so the
+        others' batches go on at their own pace instead of at the deadline; its diagnostics say
+        'stale'. A robot never heard from is not waited for either (the first batch goes without it).
+        """
+        return {sn for sn, last in self._heard[i].items() if stamp - last <= self.config.stale_after}
 
     def ready_batches(self, now: float | None = None) -> list[float]:
         """Return batch stamps that are complete or past their deadline, oldest first."""
         t = time.monotonic() if now is None else now
         m = len(self.config.robot_ids)
         return sorted(k for k, b in self._batches.items()
-                      if len(b['obs']) == m or t - b['first'] >= self.config.gather_deadline)
+                      if all(self.expected_sensors(i, k) <= set(b['obs'].get(i, {})) for i in range(m))
+                      or t - b['first'] >= self.config.gather_deadline)
 
     def _odom_at(self, i: int, stamp: float) -> np.ndarray | None:
         hist = self._odom[i]
@@ -178,8 +289,10 @@ class LeaderPipeline:
         times = {}
         t0 = time.perf_counter()
         m = len(self.config.robot_ids)
-        per_robot = [batch['obs'].get(i) for i in range(m)]
         missing = [self.config.robot_ids[i] for i in range(m) if i not in batch['obs']]
+        missing_sensors = [f'{self.config.robot_ids[i]}/{sn}' for i in range(m) if i in batch['obs']
+                           for sn in sorted(self._sensors[i] - set(batch['obs'][i]))]
+        per_robot, offset, group = self._gather(batch['obs'])
         obs: Observations = stack_observations(per_robot)
         times['gather'] = 1e3 * (time.perf_counter() - t0)
         t1 = time.perf_counter()
@@ -191,7 +304,10 @@ class LeaderPipeline:
                           self.config.ic_probability, self.config.jc_probability)
         times['associate'] = 1e3 * (time.perf_counter() - t2)
         t3 = time.perf_counter()
-        result = self.filter.update(Pairings.from_association(obs, assoc.pairing)) if pred.ok else pred
+        used = assoc.pairing
+        if not self.config.update_with_corners:
+            used = np.where(obs.features.types == POINT, -1, assoc.pairing)
+        result = self.filter.update(Pairings.from_association(obs, used, offset, group)) if pred.ok else pred
         times['update'] = 1e3 * (time.perf_counter() - t3)
         if not result.ok:
             self.reject('filter_failure')
@@ -200,5 +316,33 @@ class LeaderPipeline:
         times['fuse'] = 1e3 * (time.perf_counter() - t4)
         times['total'] = 1e3 * (time.perf_counter() - t0)
         self.last_update = stamp
-        self.last_result = CycleResult(stamp, result, assoc.matched, len(obs), missing, fused, times)
+        self.last_result = CycleResult(stamp, result, assoc.matched, len(obs), missing, fused, times, missing_sensors)
         return self.last_result
+
+    def _gather(self, by_robot: dict) -> tuple[list[FeatureSet | None], np.ndarray, np.ndarray]:
+        """Return per-robot feature sets (sensors concatenated, sorted by name) and, per observation in
+        stacking order, the common range-offset column σ_b g (K, 2) and its scan group (K,)."""
+        per_robot: list[FeatureSet | None] = []
+        offsets, groups = [], []
+        gid = 0
+        for i in range(len(self.config.robot_ids)):
+            sets = by_robot.get(i)
+            if not sets:
+                per_robot.append(None)
+                continue
+            parts = []
+            for sensor in sorted(sets):
+                fs = sets[sensor]
+                if not len(fs):
+                    continue
+                sigma = float(self.config.range_bias_sigma.get(sensor, 0.0))
+                col = (fit_to_covariances(sigma * offset_gains(fs), fs.covariances) if sigma > 0
+                       else np.zeros((len(fs), 2)))
+                parts.append(fs)
+                offsets.append(col)
+                groups.append(np.full(len(fs), gid))
+                gid += 1
+            per_robot.append(concatenate_feature_sets(parts) if parts else None)
+        if not offsets:
+            return per_robot, np.zeros((0, 2)), np.zeros(0, dtype=int)
+        return per_robot, np.concatenate(offsets), np.concatenate(groups)

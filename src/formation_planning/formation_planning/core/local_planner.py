@@ -3,19 +3,24 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from statistics import NormalDist
 
 import numpy as np
+from scipy import ndimage
 from scipy.sparse import csgraph
 
 from formation_localization.core.features import FeatureSet
 
-from formation_planning.core.global_planner import grid_graph
+from formation_planning.core.global_planner import grid_graph, inflate
 from formation_planning.core.grid import GridSpec, path_from_predecessors
 from formation_planning.core.rasterise import covariance_factor
 from formation_planning.core.risk_map import local_risk_map
 
 SICK_RANGE = 8.0  # SICK LMS-200 range [m]
 SICK_HALF_FOV = 0.5 * np.pi  # half of the 180 deg field of view [rad]
+HOKUYO_RANGE = 5.6  # Hokuyo URG-04LX range [m] (followers only, formation_sim sim.yaml)
+HOKUYO_HALF_FOV = np.radians(120.0)  # half of its 240 deg field of view [rad]
+SPAN_SPLIT = 12  # occlusion_ranges: discs spanning more bins than this are binned in a second pass [1]
 
 
 @dataclass
@@ -27,8 +32,16 @@ class LocalParams:
     samples: int = 32  # feature samples per local map [1]
     fov_samples: int = 32  # pose samples for the field-of-view probability [1]
     fov_decimation: int = 4  # P(seen) computed on cells this many times coarser [1]
-    laser_range: float = SICK_RANGE  # [m]
+    laser_range: float = SICK_RANGE  # [m] every robot's SICK
     laser_half_fov: float = SICK_HALF_FOV  # [rad]
+    follower_laser_range: float = HOKUYO_RANGE  # [m] the followers' second laser (0: none)
+    follower_laser_half_fov: float = HOKUYO_HALF_FOV  # [rad]
+    bearing_bins: int = 360  # pseudo-angle bins over the full circle for occlusion [1] (README)
+    gap_bins: int = 3  # occluder ranges are min-filtered over +-gap_bins bins (closes feature gaps) [1]
+    occlusion_margin: float = 0.05  # a cell is seen free only this much before the first occluder [m]
+    occlusion_risk: float = 0.0  # observed cells with risk above this occlude the lasers [1]
+    robot_radius: float = 0.3  # teammates occlude as discs of this radius [m] (Pioneer 3-AT half-width)
+    footprint_radius: float = 0.35  # local obstacles inflated by the leader's 0.25 m half-width + 0.1 m [m]
     seen_probability: float = 0.9  # a cell updates the persistent map if seen with p >= this [1]
     obstacle_risk: float = 0.25  # a cell is an obstacle (eq. 16 cost inf) if risk > this [1] (README)
     waypoint_spacing: float = 0.5  # global path decimation [m]
@@ -55,32 +68,158 @@ def total_cost(cost: np.ndarray, start: tuple[int, int], resolution: float) -> t
     return g.unpad(dist) * resolution, pred
 
 
-def fov_probability(grid: GridSpec, rel_poses: np.ndarray, rel_cov: np.ndarray, samples: int,
-                    rng: np.random.Generator, laser_range: float = SICK_RANGE,
-                    half_fov: float = SICK_HALF_FOV) -> np.ndarray:
-    """Return P(cell seen by at least one robot) (H, W), sampling the robots' relative poses.
-
-    rel_poses (R, 3): poses in the leader frame (row 0 the leader, exactly [0, 0, 0]); rel_cov
-    (3R, 3R) their joint covariance (leader rows zero). A cell is seen by a robot when its centre
-    is within laser_range [m] and |bearing| <= half_fov [rad] (no occlusion: see README).
-    """
+def sample_poses(rel_poses: np.ndarray, rel_cov: np.ndarray, samples: int, rng: np.random.Generator) -> np.ndarray:
+    """Return joint samples (samples, R, 3) of the robots' leader-centric poses (R, 3), covariance (3R, 3R)."""
     rel_poses = np.asarray(rel_poses, dtype=float).reshape(-1, 3)
     r = rel_poses.shape[0]
     factor = covariance_factor(np.asarray(rel_cov, dtype=float).reshape(3 * r, 3 * r))
     z = rng.standard_normal((samples, 3 * r))
-    poses = rel_poses.reshape(1, r, 3) + (z @ factor.T).reshape(samples, r, 3)
-    c = grid.centres().reshape(-1, 2).astype(np.float32)
+    return rel_poses.reshape(1, r, 3) + (z @ factor.T).reshape(samples, r, 3)
+
+
+def pseudo_angle(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Return the "diamond angle" of (x, y) in [-1, 3): monotone in the bearing, no trigonometry.
+
+    -1, 0, 1, 2, 3 at bearings -90, 0, 90, 180, 270 deg; d(bearing)/d(value) lies in [1, 2] rad,
+    so a bin of width 4 / n covers 4 / n .. 8 / n rad (0.64 .. 1.27 deg for n = 360).
+    """
+    a = np.abs(x) + np.abs(y)
+    t = np.divide(y, a, out=np.zeros_like(a), where=a > 0)
+    return np.where(x >= 0, t, 2.0 - t)
+
+
+def _bin(x: np.ndarray, y: np.ndarray, bins: int) -> np.ndarray:
+    """Return the pseudo-angle bin in [0, bins) of directions (x, y)."""
+    return np.clip(((pseudo_angle(x, y) + 1.0) * (bins / 4.0)).astype(np.int64), 0, bins - 1)
+
+
+@dataclass(frozen=True)
+class Occlusion:
+    """Occlusion model of visibility_probability (see LocalParams for units and meaning)."""
+
+    bins: int = 360
+    gap_bins: int = 3
+    margin: float = 0.05
+    robot_radius: float = 0.3
+
+
+def occlusion_ranges(origin: np.ndarray, centres: np.ndarray, radii: np.ndarray, bins: int,
+                     gap_bins: int, spread: np.ndarray | float = 0.0) -> np.ndarray:
+    """Return per bearing bin (bins,) the range [m] to the first occluding disc seen from origin (2,).
+
+    Polar binning: each disc (centres (M, 2), radii (M,)) fills the bins from tangent to tangent
+    of the disc enlarged by spread [m] (angular uncertainty of the viewpoint; its whole angular
+    extent, so a near wall's cells leave no angular holes) with its near range d - radius
+    (np.minimum.at keeps the nearest). A disc containing the origin blocks the half
+    plane towards it at range 0. Bins without any return get range 0 (no free-space evidence: the
+    features are the only sensor data here, and a missing feature is an extraction miss as often as
+    open space). Finally a min filter over +-gap_bins bins (wrapping) closes narrow angular gaps.
+    Bearings are in the frame of the centres (pseudo_angle bins), independent of the robot heading.
+    """
+    minr = np.full(bins, np.inf)
+    if len(centres):
+        dx, dy = centres[:, 0] - origin[0], centres[:, 1] - origin[1]
+        d = np.hypot(dx, dy)
+        wide = radii + spread
+        inside = d <= wide
+        sh = np.where(inside, 1.0, wide / np.maximum(d, 1e-12))
+        ch = np.sqrt(np.clip(1.0 - sh * sh, 0.0, 1.0))
+        ux, uy = dx / np.maximum(d, 1e-12), dy / np.maximum(d, 1e-12)
+        lo = _bin(ux * ch + uy * sh, uy * ch - ux * sh, bins)  # tangent at -h: u rotated by -h
+        hi = _bin(ux * ch - uy * sh, uy * ch + ux * sh, bins)  # tangent at +h
+        span = (hi - lo) % bins
+        near = np.maximum(d - radii, 0.0)
+        # Most discs span a few bins, near ones many: two groups keep the (discs x offsets) arrays small.
+        wide_disc = span > SPAN_SPLIT
+        for sel in (~wide_disc, wide_disc):
+            if not np.any(sel):
+                continue
+            sp, lo_s = span[sel], lo[sel]
+            o = np.arange(int(sp.max()) + 1)
+            keep = o[None, :] <= sp[:, None]
+            idx = ((lo_s[:, None] + o[None, :]) % bins)[keep]
+            np.minimum.at(minr, idx, np.broadcast_to(near[sel][:, None], keep.shape)[keep])
+    minr[~np.isfinite(minr)] = 0.0
+    if gap_bins > 0:
+        minr = ndimage.minimum_filter1d(minr, 2 * int(gap_bins) + 1, mode='wrap')
+    return minr
+
+
+def visibility_probability(grid: GridSpec, rel_poses: np.ndarray, rel_cov: np.ndarray, samples: int,
+                           rng: np.random.Generator, sensors: list[list[tuple[float, float]]],
+                           occluders: np.ndarray, occ: Occlusion = Occlusion(), occluder_size: float = 0.0,
+                           seen_probability: float = 0.9,
+                           want_fov: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Return (P(free-space evidence), P(in some laser's field of view) if want_fov else 0) per cell (H, W).
+
+    rel_poses (R, 3) / rel_cov (3R, 3R): robots in the leader frame (row 0 the leader);
+    sensors[k]: (range [m], half fov [rad]) of robot k's lasers; occluders (N, 2): centres [m] of
+    observed obstacle cells of side occluder_size [m]. A cell has free-space evidence in a pose
+    sample iff some robot's laser has it in its field of view (sampled pose, heading included) and it
+    lies before that robot's first occluder on its bearing (occlusion_ranges from the robot's mean
+    position: an occluder cell is a disc of its half-diagonal, teammates discs of occ.robot_radius;
+    their angular extent is widened by z sigma of the robot's position (teammates: both sigmas),
+    z = Phi^-1(seen_probability) (1.28 for 0.9: a shadow edge moves less than the viewpoint does, so
+    this bounds the shadow at that quantile); the cell's far corner must be occ.margin nearer than
+    the occluder's near side). Occlusion does not depend on the heading, and the position sigma
+    (cm) widens the occluders instead of being sampled. Vectorised over samples x cells and over
+    occluders; loops over the R robots only. The FOV test runs only on unoccluded cells unless
+    want_fov (then the second array is P(in a field of view), else zeros).
+    """
+    rel_poses = np.asarray(rel_poses, dtype=float).reshape(-1, 3)
+    r = rel_poses.shape[0]
+    rel_cov = np.asarray(rel_cov, dtype=float).reshape(3 * r, 3 * r)
+    poses = sample_poses(rel_poses, rel_cov, samples, rng).astype(np.float32)
+    z = NormalDist().inv_cdf(min(max(seen_probability, 0.5), 0.999))
+    sigma = z * np.array([np.sqrt(max(np.linalg.eigvalsh(rel_cov[3 * k:3 * k + 2, 3 * k:3 * k + 2]).max(), 0.0))
+                          for k in range(r)])
+    nb = int(occ.bins)
+    c = grid.centres().reshape(-1, 2)
+    c32 = c.astype(np.float32)
+    half_cell = 0.5 * np.sqrt(2.0) * grid.resolution
+    ob = np.asarray(occluders, dtype=float).reshape(-1, 2)
     seen = np.zeros((samples, c.shape[0]), dtype=bool)
-    cos_h = np.float32(np.cos(half_fov))
-    for k in range(r):  # robots: a handful; cells and samples are vectorised
-        p = poses[:, k, :].astype(np.float32)
-        dx = c[None, :, 0] - p[:, None, 0]
-        dy = c[None, :, 1] - p[:, None, 1]
-        d2 = dx * dx + dy * dy
-        fwd = dx * np.cos(p[:, None, 2]) + dy * np.sin(p[:, None, 2])
-        # |bearing| <= h  <=>  forward component >= cos(h) * range (valid for h in [0, pi]).
-        seen |= (d2 <= laser_range * laser_range) & (fwd >= cos_h * np.sqrt(d2))
-    return seen.mean(axis=0).reshape(grid.shape)
+    fov = np.zeros((samples, c.shape[0]) if want_fov else (1, c.shape[0]), dtype=bool)
+    for k in range(r):  # robots: a handful; samples x cells and occluders are vectorised
+        others = [j for j in range(r) if j != k]
+        centres = np.concatenate([ob, rel_poses[others, :2]])
+        radii = np.concatenate([np.full(len(ob), 0.5 * np.sqrt(2.0) * occluder_size),
+                                np.full(len(others), occ.robot_radius)])
+        spread = np.concatenate([np.full(len(ob), sigma[k]), sigma[others] + sigma[k]])
+        if occ.robot_radius <= 0:
+            centres, radii, spread = centres[:len(ob)], radii[:len(ob)], spread[:len(ob)]
+        minr = occlusion_ranges(rel_poses[k, :2], centres, radii, nb, occ.gap_bins, spread)
+        dxm, dym = c[:, 0] - rel_poses[k, 0], c[:, 1] - rel_poses[k, 1]
+        free = np.hypot(dxm, dym) + half_cell < minr[_bin(dxm, dym, nb)] - occ.margin  # (C,)
+        x, y, th = poses[:, k, 0:1], poses[:, k, 1:2], poses[:, k, 2:3]
+        cols = slice(None) if want_fov else np.flatnonzero(free)  # occluded cells cannot be seen
+        cx, cy = c32[cols, 0], c32[cols, 1]
+        dx, dy = cx[None, :] - x, cy[None, :] - y
+        f = dx * np.cos(th) + dy * np.sin(th)
+        rc = np.sqrt(dx * dx + dy * dy)
+        inside = np.zeros(rc.shape, dtype=bool)
+        for rng_max, half_fov in sensors[k]:
+            # |bearing| <= h  <=>  forward component >= cos(h) * range (valid for h in [0, pi]).
+            inside |= (rc <= rng_max) & (f >= np.float32(np.cos(half_fov)) * rc)
+        if want_fov:
+            fov |= inside
+            seen |= inside & free[None, :]
+        else:
+            seen[:, cols] |= inside
+    return seen.mean(axis=0).reshape(grid.shape), fov.mean(axis=0).reshape(grid.shape)
+
+
+def fov_probability(grid: GridSpec, rel_poses: np.ndarray, rel_cov: np.ndarray, samples: int,
+                    rng: np.random.Generator, laser_range: float = SICK_RANGE,
+                    half_fov: float = SICK_HALF_FOV) -> np.ndarray:
+    """Return P(cell in the field of view of at least one robot) (H, W), geometry only (no occlusion).
+
+    rel_poses (R, 3): poses in the leader frame (row 0 the leader, exactly [0, 0, 0]); rel_cov
+    (3R, 3R) their joint covariance (leader rows zero); one laser of laser_range [m], half_fov [rad].
+    """
+    r = np.asarray(rel_poses).reshape(-1, 3).shape[0]
+    return visibility_probability(grid, rel_poses, rel_cov, samples, rng, [[(laser_range, half_fov)]] * r,
+                                  np.zeros((0, 2)), Occlusion(robot_radius=0.0), want_fov=True)[1]
 
 
 def decimate_path(xy: np.ndarray, spacing: float) -> np.ndarray:
@@ -100,6 +239,30 @@ def remaining_length(waypoints: np.ndarray) -> np.ndarray:
     return np.concatenate([np.cumsum(seg[::-1])[::-1], [0.0]])
 
 
+def blocked_waypoint(cand: np.ndarray, reachable: np.ndarray, free: np.ndarray, next_index: int) -> int:
+    """Return the first waypoint where the global path is cut inside the local map, else -1.
+
+    cand (k,): increasing indices of the waypoints inside the local grid; reachable (k,) bool;
+    free (k,) bool: the waypoint's cell is not an (inflated) obstacle. The run of waypoints from
+    next_index on that stays inside the grid is followed; if a waypoint of it on a free cell is
+    unreachable and no later waypoint at all is reachable, the formation cannot follow the global
+    path past it (a closed door seen ahead, the free cells behind it cut off: paper Fig. 3f) ->
+    dead end as soon as the cells behind the door are in the local grid, not when the leader
+    reaches the door. Waypoints on obstacle cells decide nothing (the global path, planned on the
+    prior at 0.17 m, may graze a real door jamb: what lies behind decides). A later reachable
+    waypoint (a bypassable obstacle, the other leg of a U) is not a dead end.
+    """
+    if cand.size == 0 or cand[0] != next_index:
+        return -1
+    run = np.flatnonzero(cand - next_index != np.arange(cand.size))
+    run_len = int(run[0]) if run.size else cand.size
+    bad = np.flatnonzero(~reachable[:run_len] & free[:run_len])
+    if bad.size == 0:
+        return -1
+    j = int(bad[0])
+    return -1 if np.any(reachable[j + 1:]) else int(cand[j])
+
+
 @dataclass
 class LocalResult:
     """Local plan: ok, dead_end, reason, path in map (k, 2) [m], target waypoint, cost [m], maps, timing."""
@@ -112,7 +275,8 @@ class LocalResult:
     cost: float = float('inf')
     cost_to_go: float = float('inf')
     risk: np.ndarray | None = None  # planning risk (H, W), leader frame
-    seen: np.ndarray | None = None  # P(seen) (H, W)
+    seen: np.ndarray | None = None  # P(free-space evidence) (H, W)
+    obstacle: np.ndarray | None = None  # footprint-inflated obstacles (H, W)
     grid: GridSpec | None = None
     timing_ms: dict = field(default_factory=dict)
 
@@ -125,6 +289,8 @@ class LocalPlanner:
         self.rng = np.random.default_rng(self.p.seed)
         self.grid = GridSpec.around(0.0, 0.0, self.p.size, self.p.size, self.p.resolution)
         self._local_xy = self.grid.centres().reshape(-1, 2)
+        d = np.hypot(self._local_xy[:, 0], self._local_xy[:, 1]).reshape(self.grid.shape)
+        self._own = d <= self.p.footprint_radius  # the leader's footprint in the local grid
         self.memory: np.ndarray | None = None  # world-anchored observed risk, NaN = never seen
         self.memory_grid: GridSpec | None = None
         self.prior: tuple[np.ndarray, GridSpec] | None = None
@@ -165,12 +331,23 @@ class LocalPlanner:
         out[inside] = values[r[inside], c[inside]]
         return out
 
+    def sensors(self, robots: int) -> list[list[tuple[float, float]]]:
+        """Return each robot's lasers (range [m], half fov [rad]): SICK on all, the Hokuyo on followers."""
+        p = self.p
+        follower = [(p.laser_range, p.laser_half_fov)]
+        if p.follower_laser_range > 0 and p.follower_laser_half_fov > 0:
+            follower.append((p.follower_laser_range, p.follower_laser_half_fov))
+        return [[(p.laser_range, p.laser_half_fov)]] + [follower] * (robots - 1)
+
     def update(self, leader: np.ndarray, features: FeatureSet, rel_poses: np.ndarray,
                rel_cov: np.ndarray) -> LocalResult:
-        """Build the local map from fused features, gate it by P(seen), plan (paper eqs. 15-16).
+        """Build the local map from fused features, update the memory by visibility, plan (paper eqs. 15-16).
 
         leader (3,): leader pose in map; features in the leader frame; rel_poses (R, 3) / rel_cov
-        (3R, 3R): robots in the leader frame (row 0 the leader).
+        (3R, 3R): robots in the leader frame (row 0 the leader). Memory update (README): cells with
+        free-space evidence (visible in >= seen_probability of the pose samples) take the observed
+        risk, which may clear them; observed obstacle cells (risk > obstacle_risk) raise the memory
+        wherever they are; nothing else changes (a wall behind a wall keeps its prior/memory risk).
         """
         t0 = time.perf_counter()
         p, grid = self.p, self.grid
@@ -179,32 +356,45 @@ class LocalPlanner:
         t1 = time.perf_counter()
         f = max(1, int(p.fov_decimation))
         coarse = GridSpec(grid.origin_x, grid.origin_y, grid.resolution * f, -(-grid.width // f), -(-grid.height // f))
-        seen_c = fov_probability(coarse, rel_poses, rel_cov, p.fov_samples, self.rng, p.laser_range,
-                                 p.laser_half_fov)
-        # P(seen) varies on the scale of the pose uncertainty (cm..dm), so nearest upsampling is enough.
+        # Occluders: the local grid's cells holding observed feature samples (risk > occlusion_risk).
+        rr, cc = np.nonzero(observed.risk > p.occlusion_risk)
+        occ = Occlusion(p.bearing_bins, p.gap_bins, p.occlusion_margin, p.robot_radius)
+        robots = np.asarray(rel_poses).reshape(-1, 3).shape[0]
+        seen_c, _ = visibility_probability(coarse, rel_poses, rel_cov, p.fov_samples, self.rng, self.sensors(robots),
+                                           grid.centre_of(rr, cc), occ, grid.resolution, p.seen_probability)
+        # The test above uses each coarse cell's far corner, so every fine cell inside it is nearer than
+        # the first occluder: nearest upsampling is safe.
         seen = np.repeat(np.repeat(seen_c, f, axis=0), f, axis=1)[:grid.height, :grid.width]
         t2 = time.perf_counter()
         c, s = np.cos(leader[2]), np.sin(leader[2])
         map_xy = self._local_xy @ np.array([[c, s], [-s, c]]) + np.asarray(leader[:2], dtype=float)  # leader ⊕ cell
-        gate = (seen >= p.seen_probability).reshape(-1)
         mr, mc, inside = self.memory_grid.cell_of(map_xy)
-        upd = gate & inside
-        self.memory[mr[upd], mc[upd]] = observed.risk.reshape(-1)[upd]
-        mem = self._lookup(self.memory, self.memory_grid, map_xy, np.nan)
+        obs = observed.risk.reshape(-1).astype(np.float32)
+        clear = (seen >= p.seen_probability).reshape(-1) & inside
+        self.memory[mr[clear], mc[clear]] = obs[clear]
+        hit = (obs > p.obstacle_risk) & inside & ~clear
+        self.memory[mr[hit], mc[hit]] = np.fmax(self.memory[mr[hit], mc[hit]], obs[hit])
+        mem = np.full(len(map_xy), np.nan)
+        mem[inside] = self.memory[mr[inside], mc[inside]]
         if self.prior is not None:
             fallback = self._lookup(self.prior[0], self.prior[1], map_xy, 0.0)
         else:
             fallback = np.zeros(len(map_xy))
         known = np.isfinite(mem)
+        # Never-seen cells take the prior risk; a mapped wall stays an obstacle until the lasers have
+        # free-space evidence through it (an opened door with the corridor's far wall behind it).
         risk = np.where(known, mem, fallback).reshape(grid.shape)
-        # Never-seen cells take the prior risk; a mapped wall (prior risk > obstacle_risk) stays an
-        # obstacle until the formation sees the cell (e.g. an opened door).
-        obstacle = ((known & (mem > p.obstacle_risk)) | (~known & (fallback > p.obstacle_risk))).reshape(grid.shape)
+        # Footprint: the same disc dilation as the global planner (inflate(risk) > t == inflate(risk > t)),
+        # except inside the leader's own footprint, where only the cells themselves block (it must be
+        # able to leave a wall it stands near).
+        raw = risk > p.obstacle_risk
+        obstacle = inflate(raw, p.footprint_radius, grid.resolution)
+        obstacle[self._own] = raw[self._own]
         cost = cost_field(risk, obstacle)
         t3 = time.perf_counter()
         result = self._plan(leader, cost, map_xy)
         t4 = time.perf_counter()
-        result.risk, result.seen, result.grid = risk, seen, grid
+        result.risk, result.seen, result.grid, result.obstacle = risk, seen, grid, obstacle
         result.timing_ms = {'local_map': 1e3 * (t1 - t0), 'fov': 1e3 * (t2 - t1), 'gate_cost': 1e3 * (t3 - t2),
                             'plan': 1e3 * (t4 - t3), 'total': 1e3 * (t4 - t0)}
         return result
@@ -232,8 +422,13 @@ class LocalPlanner:
         dist, pred = total_cost(cost, start, grid.resolution)
         reach = dist[r, col]
         togo = reach + self.remaining[cand]
-        if not np.any(np.isfinite(togo)):
+        ok = np.isfinite(togo)
+        if not np.any(ok):
             return LocalResult(False, True, 'dead end: no global waypoint reachable in the local map')
+        blocked = blocked_waypoint(cand, ok, np.isfinite(cost[r, col]), self.next_index)
+        if blocked >= 0:
+            return LocalResult(False, True, f'dead end: the global path is blocked at waypoint {blocked} '
+                                            'inside the local map', target=blocked)
         k = int(np.argmin(togo))
         g = grid_graph(*grid.shape)
         nodes = path_from_predecessors(pred, int(g.node(*start)), int(g.node(r[k], col[k])))

@@ -14,18 +14,15 @@ mission_monitor:
     timeout: 400.0             # [s, sim]: ~32 m to the door, back and ~62 m of corridor at <= 0.5 m/s
 local_planner:
   ros__parameters:
-    size: 6.0                 # see door_opens.yaml: a 10 m grid reached false shortcuts through gaps
-    laser_fov_deg: 90.0       # cells beside the robots are not marked seen (the fused view often has a gap there)
-    # The FOV model has no occlusion: a follower "saw" the far wall of the 3 m corridor behind its
-    # teammate, the fused view had no wall there (occluded), the cells were cleared and the path went
-    # through the wall to the goal end of the U. 1.5 m < the 2.3 m across the corridor from a follower, and
-    # fewer cells beside the robots (where two pieces of a wall often leave a gap) are cleared.
-    laser_range: 1.5
-    # 5 cm cells: a wall is 1-2 cells thick; cells of the memory are updated in different cycles (the
-    # FOV moves) from leader poses that differ by a few cm, so neighbouring columns held the wall one
-    # row apart and an 8-connected path slipped diagonally between them. 10 cm keeps it in one row.
-    resolution: 0.1
-    obstacle_risk: 0.05       # >= 2 of 32 samples: a wall stepping between cell rows leaves no diagonal gap
+    # Physical values (formation_planning README "Local path"): the FOV model has occlusion (a cell is
+    # cleared only with free-space evidence: before the first fused feature / teammate on its bearing)
+    # and the local obstacles are inflated by the leader's footprint, so the earlier work-arounds
+    # (size 6, laser_range 1.5, laser_fov_deg 90, resolution 0.1, obstacle_risk 0.05) are reverted.
+    size: 10.0
+    resolution: 0.05
+    laser_range: 8.0           # SICK LMS-200 [m]
+    laser_fov_deg: 180.0
+    obstacle_risk: 0.25
 # formation_control: wall repulsion starts at influence_radius (0.6 m) of disc clearance; a 1.65 m
 # triangle in a 3 m corridor has 0.275 m, so the followers were pushed inwards while in their slots
 # and turned ~100 deg in place at the start. 0.27 m: no force in the slot; the guard still stops ahead.

@@ -1,0 +1,64 @@
+"""Regression of the live over-confidence: replay of a recorded door_opens mission (first 20 s).
+
+test/data/door_opens_20s.mcap: /map/features, /clock, /robotN/{odom,observations,ground_truth} of
+a `make demo` run (door_opens, 3 robots) recorded before the fix, cut with
+`replay --mcap mission.mcap --write-subset test/data/door_opens_20s.mcap --until 20`.
+The node's MD-EKF on it then (paper eqs. with the k-1 observation noise left out, corners in the
+update, one laser per follower): ANEES 26 per dof, 14 % of steps below the upper bound. The
+replay is deterministic (log-time order, /clock as "now"), so the thresholds below are plain
+regression bounds, not statistical claims.
+"""
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from formation_localization import replay
+from formation_localization.core.pipeline import PipelineConfig
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+FIXTURE = os.path.join(HERE, 'data', 'door_opens_20s.mcap')
+PARAMS = os.path.join(HERE, '..', 'config', 'md_ekf.yaml')
+
+
+@pytest.fixture(scope='module')
+def recording():
+    return replay.read_recording(FIXTURE)
+
+
+def _config(rec, **overrides) -> PipelineConfig:
+    with open(PARAMS) as fh:
+        p = yaml.safe_load(fh)['md_ekf']['ros__parameters']
+    args = replay._parse(['--mcap', FIXTURE, '--params-file', PARAMS])
+    config, _ = replay._config_from_args(args, rec)
+    assert config.md_variant == p['md_variant'] and config.update_with_corners == p['update_with_corners']
+    for k, v in overrides.items():
+        setattr(config, k, v)
+    return config
+
+
+def test_shipped_md_ekf_is_consistent_on_the_recording(recording):
+    steps, pipe = replay.replay(recording, _config(recording))
+    s = replay.summarise(steps, 9)
+    assert s['steps'] >= 75
+    assert s['nees_below_upper_fraction'] >= 0.9, s
+    assert s['position_rmse_m'] < 0.05, s
+    # both lasers of a follower are used: before, the second message of a scan came after its batch
+    # was processed and was dropped as stamp_old (204 of 484 follower messages in 30 s)
+    messages = sum(1 for e in recording.events if e[1] == 'observations')
+    assert pipe.rejected.get('stamp_old', 0) < 0.05 * messages
+
+
+def test_paper_variant_with_corners_is_over_confident_on_the_recording(recording):
+    steps, _ = replay.replay(recording, _config(recording, md_variant='paper', update_with_corners=True,
+                                                range_bias_sigma={}))
+    s = replay.summarise(steps, 9)
+    assert s['nees_below_upper_fraction'] < 0.5 and s['anees'] > 5, s
+
+
+def test_replay_scores_the_recorded_state_like_the_monitor(recording):
+    live = replay.summarise(replay.live_samples(recording, ['robot0', 'robot1', 'robot2']), 9)
+    assert live['steps'] == 0  # the fixture has no /formation/state: only inputs and ground truth
+    t, poses = recording.truth['robot0']
+    assert np.all(np.diff(t) > 0) and poses.shape[1] == 3
