@@ -615,7 +615,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     finally:
         if hasattr(fz, 'executor'):
-            fz.executor.shutdown(timeout_sec=1.0)
+            # Stop the watch thread before anything is destroyed: a thread still waiting inside rcl
+            # while the context shuts down aborted the process at exit (SIGABRT, 1 run in ~10).
+            fz.executor.shutdown(timeout_sec=5.0)
+            fz.watch_thread.join(timeout=10.0)
             fz.watch_node.destroy_node()
         node.destroy_node()
         rclpy.try_shutdown()
