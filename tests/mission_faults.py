@@ -1,4 +1,8 @@
-"""Faults during the whole mission (issue 8): killed nodes, lost, late and reordered observations.
+"""Lost, late and reordered observations during the whole mission (issue 8): NOT collected yet.
+
+Killed nodes are tested by tests/test_faults.py (collected; it does not need the mission to reach
+its goal). This file needs a mission that completes and an MD-EKF consistent live; rename it to
+test_mission_faults.py then. Below, the original plan of both:
 
 Each test runs `ros2 launch formation_sim mission.launch.yaml scenario:=door_opens robots:=3` as
 real processes (own process group, fresh ROS_DOMAIN_ID, stopped at teardown) and checks its
@@ -96,28 +100,6 @@ def check_mission(summary: dict) -> None:
     brief = {k: summary.get(k) for k in ('outcome', 'collisions', 'mission_time_s', 'nees_below_upper_fraction')}
     assert summary['goal_reached'], brief
     assert summary['collisions'] == 0, brief
-
-
-def test_follower_observer_and_controller_killed_and_respawned(spawn, tmp_path):
-    watcher = watch(spawn, '/robot1/observations:formation_msgs/msg/FeatureObservations',
-                    '/robot1/cmd_vel:geometry_msgs/msg/Twist',
-                    '/formation/state:formation_msgs/msg/FormationState')
-    proc, results = launch_mission(spawn, tmp_path, 'mission_follower', 'respawn:=true',
-                                   f'respawn_delay:={RESPAWN_DELAY}')
-    assert wait_for(lambda: len(arrivals(watcher, '/formation/state')) > 40, 90.0), 'mission did not start'
-    killed = kill_node(proc, '__node:=observer', '__ns:=/robot1')
-    time.sleep(RESPAWN_DELAY + REJOIN_LIMIT + 3.0)
-    states = arrivals(watcher, '/formation/state')
-    obs = arrivals(watcher, '/robot1/observations')
-    # the leader kept localizing during the outage
-    assert sum(killed + 0.5 < t < killed + RESPAWN_DELAY for t in states) >= 8, 'no states while robot1 was down'
-    back = [t for t in obs if t > killed + 0.5]
-    assert back and back[0] - (killed + RESPAWN_DELAY) < REJOIN_LIMIT, (back[:1], killed)
-    killed = kill_node(proc, '__node:=follower_robot1')
-    time.sleep(RESPAWN_DELAY + REJOIN_LIMIT + 3.0)
-    cmds = [t for t in arrivals(watcher, '/robot1/cmd_vel') if t > killed + 0.5]
-    assert cmds and cmds[0] - (killed + RESPAWN_DELAY) < REJOIN_LIMIT, (cmds[:1], killed)
-    check_mission(finish(proc, results))
 
 
 def test_observation_loss_delay_and_reordering(spawn, tmp_path):
