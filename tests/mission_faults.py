@@ -28,7 +28,7 @@ import subprocess
 import sys
 import time
 
-from conftest import ROOT, wait_for
+from conftest import ROOT
 
 ROS2 = str(ROOT / 'tooling' / 'bin' / 'ros2')
 WALL_LIMIT = 240.0

@@ -10,7 +10,7 @@ the mission to reach its goal (no scenario does yet, README): they stop it after
 - a follower's observer: the leader keeps localizing with the others, its diagnostics name robot1
   stale, and robot1's observations are back within REJOIN_LIMIT of the new process's start;
 - the leader's md_ekf: both followers publish only zero commands from stale_timeout (1 s) after the
-  kill until it is back; the restarted md_ekf resumes from its checkpoint (diagnostics), its first
+  kill until its respawn; the restarted md_ekf resumes from its checkpoint (diagnostics), its first
   leader position is within RESUME_ERROR of the ground truth (a cold start would put the leader
   back at the spawn, metres behind), and the followers drive again.
 """
@@ -130,7 +130,9 @@ def test_killed_md_ekf_stops_the_followers_and_resumes_from_its_checkpoint(spawn
     time.sleep(6.0)
     for robot in ('robot1', 'robot2'):
         cmds = [(t, float(v), float(w)) for t, v, w in lines(watcher, f'/{robot}/cmd_vel')]
-        stopped = [c for c in cmds if killed + STALE_TIMEOUT + 0.5 < c[0] < resumed]
+        # until the respawn (md_ekf cannot publish before it; a follower may get the new state a little
+        # before the watcher does, so the watcher's first new state is not the bound)
+        stopped = [c for c in cmds if killed + STALE_TIMEOUT + 0.5 < c[0] < killed + RESPAWN_DELAY]
         assert stopped and all(v == 0.0 and w == 0.0 for _, v, w in stopped), (robot, stopped[:5])
         moving = [c for c in cmds if c[0] > resumed + 1.0 and (c[1] != 0.0 or c[2] != 0.0)]
         assert moving, f'{robot} did not drive again after md_ekf came back'
