@@ -80,3 +80,18 @@ def test_a_checkpoint_from_a_previous_run_is_discarded():
     assert pipe.add_odometry('robot0', 0.05, np.zeros(3)) == ''
     assert pipe.discarded_checkpoint and pipe.last_update is None
     np.testing.assert_array_equal(pipe.filter.x, x0)
+
+
+def test_no_cycle_before_every_robot_has_odometry():
+    """After a restart the observations can arrive before the first odometry: that batch is dropped
+    (counted), not predicted with u = 0 (which put the leader 1.1 m behind in one fault-test run)."""
+    ck = _running_pipeline().checkpoint()
+    pipe = LeaderPipeline(PipelineConfig(ROBOTS, 'md_ekf', initial_state=np.zeros(6)))
+    assert pipe.restore(ck) == '' and pipe.set_map(room_map()) == ''
+    pipe.add_observations('robot0', 9.0, EMPTY, now=9.0, sensor='scan')
+    assert pipe.process(9.0) is None and pipe.rejected['no_odometry'] == 1
+    for r in ROBOTS:
+        assert pipe.add_odometry(r, 9.2, ck.odom[0] + np.array([0.5, 0.0, 0.0])) == ''
+    pipe.add_observations('robot0', 9.25, EMPTY, now=9.25, sensor='scan')
+    pipe.process(9.25)
+    assert pipe.filter.x[0] == pytest.approx(ck.x[0] + 0.5, abs=1e-9)

@@ -286,6 +286,11 @@ class LeaderPipeline:
             self.reject('stamp_old')
         if self.filter is None or self.map is None:
             return None
+        if any(len(h) == 0 for h in self._odom):
+            # No odometry of some robot yet (its subscription matched later than the observations', as
+            # after a restart): predicting with u = 0 would leave the outage's motion out of this cycle.
+            self.reject('no_odometry')
+            return None
         times = {}
         t0 = time.perf_counter()
         m = len(self.config.robot_ids)
