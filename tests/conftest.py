@@ -12,6 +12,7 @@ import pathlib
 import signal
 import subprocess
 import time
+import uuid
 from typing import Callable, Iterator
 
 import pytest
@@ -34,7 +35,40 @@ def ros_env() -> dict[str, str]:
     env['FASTDDS_DEFAULT_PROFILES_FILE'] = profile
     env['ROS_DOMAIN_ID'] = str(_fresh_domain_id())
     env['PYTHONUNBUFFERED'] = '1'
+    env['FORMATION_TEST_TOKEN'] = uuid.uuid4().hex  # marks every process of this test (stray reaping)
     return env
+
+
+def stray_processes(token: str) -> list[int]:
+    """PIDs of live processes whose environment carries this test's FORMATION_TEST_TOKEN."""
+    needle = f'FORMATION_TEST_TOKEN={token}'.encode()
+    found = []
+    for entry in pathlib.Path('/proc').iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            if needle in (entry / 'environ').read_bytes().split(b'\0'):
+                found.append(int(entry.name))
+        except OSError:
+            continue
+    return found
+
+
+def reap_strays(token: str, timeout: float = 5.0) -> None:
+    """Stop processes a test left behind outside the groups it spawned (e.g. a node a launch respawned
+    while it was shutting down, re-parented to init): SIGINT, then SIGKILL, by PID."""
+    for sig in (signal.SIGINT, signal.SIGKILL):
+        pids = stray_processes(token)
+        if not pids:
+            return
+        for pid in pids:
+            try:
+                os.kill(pid, sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and stray_processes(token):
+            time.sleep(0.1)
 
 
 def stop_process_group(proc: subprocess.Popen, timeout: float = 5.0) -> None:
@@ -77,6 +111,7 @@ def spawn(ros_env: dict[str, str], tmp_path: pathlib.Path) -> Iterator[Callable[
     yield _spawn
     for proc in reversed(procs):
         stop_process_group(proc)
+    reap_strays(ros_env['FORMATION_TEST_TOKEN'])
 
 
 def wait_for(predicate: Callable[[], bool], timeout: float, period: float = 0.2) -> bool:
