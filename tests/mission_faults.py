@@ -21,12 +21,10 @@ These runs are free-running (lockstep:=false): a lockstep sim would compress the
 from __future__ import annotations
 
 import json
-import os
 import pathlib
 import signal
 import subprocess
 import sys
-import time
 
 from conftest import ROOT
 
@@ -55,45 +53,6 @@ def finish(proc: subprocess.Popen, results: pathlib.Path) -> dict:
     summary_file = results / 'summary.json'
     assert summary_file.is_file(), 'no summary\n' + proc.log_path.read_text()[-4000:]
     return json.loads(summary_file.read_text())
-
-
-def watch(spawn, *topics: str) -> subprocess.Popen:
-    """Start tests/fixtures/topic_watch.py on TOPIC:TYPE arguments."""
-    return spawn([sys.executable, str(ROOT / 'tests' / 'fixtures' / 'topic_watch.py'), *topics], name='watch')
-
-
-def arrivals(watcher: subprocess.Popen, topic: str) -> list[float]:
-    """Monotonic arrival times of topic seen so far by the watcher."""
-    out = []
-    for line in watcher.log_path.read_text().splitlines():
-        parts = line.split()
-        if len(parts) == 2 and parts[1] == topic:
-            out.append(float(parts[0]))
-    return out
-
-
-def node_pid(launch: subprocess.Popen, *needles: str) -> int | None:
-    """PID of the launch's child whose command line contains every needle."""
-    for entry in pathlib.Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / 'stat').read_text()
-            ppid = int(stat.rsplit(')', 1)[1].split()[1])
-            cmd = (entry / 'cmdline').read_bytes().replace(b'\0', b' ').decode()
-        except (OSError, ValueError, IndexError):
-            continue
-        if ppid == launch.pid and all(n in cmd for n in needles):
-            return int(entry.name)
-    return None
-
-
-def kill_node(launch: subprocess.Popen, *needles: str) -> float:
-    """SIGKILL one child of the launch (by PID); return the monotonic time of the kill."""
-    pid = node_pid(launch, *needles)
-    assert pid is not None, f'no child matching {needles}'
-    os.kill(pid, signal.SIGKILL)
-    return time.monotonic()
 
 
 def check_mission(summary: dict) -> None:
