@@ -15,8 +15,8 @@ are computed from that recording (ground truth), never from what the controllers
 - test_person_crossing: world control_person_crossing (a person crosses the path
   out of a side corridor): the shape error rises while the person is near, then
   recovers within PERSON_RECOVERY_DISTANCE; no collision (walls, robots, person).
-  SKIPPED unless FORMATION_RUN_KNOWN_FAILURES=1 (see KNOWN_PERSON_FAILURE): no collision any more, but
-  it does not pass reliably.
+  The sim's person yields to a robot ahead and gives way after their patience
+  (formation_sim core/simulator.py Walkers; replayed here from ground truth).
 - Both: before the first state (missing) and after the bridge stops publishing it
   (stale, sim clock) every controller commands exactly zero and the robots stand.
   The follower's stale / NaN / foreign-id / clamp cases are node tests in
@@ -28,13 +28,20 @@ machine at real_time_factor 1 (achieved 1.00, also with a second run in parallel
 corridor runs: 93-102 s wall, leader at the goal at t = 83-92 s, 0 collisions, min wall
 clearance 0.08-0.23 m (in the door), single file in the corridor (footprint extent
 <= 1.07 m), recovery 2.9-3.2 m (corridor) and 3.4-3.8 m (door) of leader travel.
+Person crossing with the person giving way (formation_sim Walkers), 7 consecutive runs:
+7 passed, 70-80 s wall, achieved real-time factor 1.00, leader at the goal at
+t = 60.8-70.2 s, 0 collisions, peak shape error 1.83-2.48 m, min person-robot gap
+0.21-0.45 m, min wall clearance 0.20-0.68 m, recovery 1.9-5.1 m of leader travel after
+the person was last near; the person gave way 0-2 times per run and stood held up for
+2.4-7.4 s in all (before: 9.9 s in a passing run, for ever in the deadlock). Two more
+runs in parallel with each other and a corridor run (load ~5): both passed (real-time factor
+1.00, peak 1.37 / 1.70 m, min person gap 0.46 / 0.47 m, recovery 2.0 / 2.6 m).
 pytest -s prints these per run.
 """
 from __future__ import annotations
 
 import json
 import math
-import os
 import pathlib
 import sys
 import time
@@ -46,7 +53,7 @@ import pytest
 from conftest import wait_for
 from formation_control.core.se2 import relative
 from formation_control.core.spring_damper import Formation, shape_error
-from formation_sim.core.simulator import PERSON_YIELD_GAP
+from formation_sim.core.simulator import Walkers
 from formation_sim.core.world import World, load_world
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -57,6 +64,7 @@ BRIDGE = ROOT / 'tests' / 'fixtures' / 'truth_state_bridge.py'
 ROBOTS = 3
 SPACING = 1.5            # formation side = spawn spacing of both worlds [m]
 ROBOT_RADIUS = 0.4       # the sim's collision disc [m] (formation_sim config/sim.yaml)
+SIM_SEED = 0             # the sim node's default seed (not set here): the people's patience comes from it
 REAL_TIME_FACTOR = 1.0   # the sim kept up (achieved ~1.0) with 5 nodes + a second run in parallel
 STEP = 0.05              # sim step = ground-truth period [s]
 STATE_FROM = 2.0         # no /formation/state before this sim time [s] ...
@@ -71,18 +79,13 @@ RECOVERED_ERROR = 0.2    # shape error (RMS follower distance from its slot) cou
 # is below RECOVERED_ERROR. Measured 2.9-3.2 m (corridor) and 3.4-3.8 m (door), like the
 # core simulation's 3.7 / 3.6 m (src/formation_control/README.md).
 RECOVERY_DISTANCE = 6.0  # [m]
-# After a person: measured 2.9-4.5 m of leader travel after the person was last near (passing runs).
+# After a person: measured 1.9-5.1 m of leader travel after the person was last near (7 runs, person giving way).
 PERSON_RECOVERY_DISTANCE = 8.0  # [m]
-# Person runs with reverse (v_reverse_max 0.3): 1 of 5 passed; in the others robot2 collided with the standing
-# person (people yield to robots ahead of them): it had turned away, turned back towards its slot and, by
-# v = u.h, reversed at 0.30 m/s into the person behind it, where its 180 deg SICK sees nothing. Now the nodes
-# never reverse (v_reverse_max 0, the guard refuses blind reverse; formation_control README): 0 collisions
-# in every run since. Shipped config: 7 of 8 passed (peak shape error 1.95-2.27 m, min person gap 0.16-0.45 m,
-# recovery 2.6-4.8 m of leader travel, leader at the goal at t = 65-81 s); the 8th (machine load ~30): robot2
-# stood within 0.5 m ahead of the paused person, each waited for the other until the wall timeout.
-KNOWN_PERSON_FAILURE = ('known failure (formation_control): a follower and the person, who pauses for a robot '
-                        'ahead of it, can wait for each other (deadlock, 1 of 8 runs); set '
-                        'FORMATION_RUN_KNOWN_FAILURES=1 to run it')
+# History: with reverse (v_reverse_max 0.3) 1 of 5 runs passed (robot2 reversed blind into the standing person);
+# without reverse 7 of 8 passed, the 8th (machine load ~30) deadlocked: robot2 stood within 0.5 m ahead of
+# the person, who paused for it, and each waited for the other until the wall timeout. People now give way
+# after their patience (2-4 s held up: up to 1 m back along their path, formation_sim core/simulator.py), so
+# neither can wait for ever; the test is no longer skipped.
 PERSON_NEAR_GAP = 1.2    # person "near" a robot: disc gap below the followers' moving_influence [m]
 DEFORMED_ERROR = 0.5     # peak shape error that counts as "the formation gave way" [m]
 CRUISE_ERROR = 0.2       # shape error before the person arrives (undisturbed formation) [m]
@@ -230,24 +233,20 @@ def first_step(mask: np.ndarray) -> int:
 def replay_person(rec: Recording, world: World) -> tuple[np.ndarray, float]:
     """Return the person's centres (n, 2) [m] at the recorded steps, and its radius [m].
 
-    People are not published; the sim walks them deterministically, pausing while a robot's
-    disc is within PERSON_YIELD_GAP ahead (formation_sim core/simulator.py). Replayed here
-    with the recorded ground truth: step k uses the robots' poses of step k-1, as the sim does.
+    People are not published; the sim walks them deterministically (formation_sim core/simulator.py
+    Walkers: they yield to a robot within PERSON_YIELD_GAP ahead and give way after their patience,
+    drawn from the sim's seed). Replayed here with the same Walkers, seed and recorded ground truth:
+    step k uses the robots' poses of step k-1, as the sim does.
     """
-    person = world.people[0]
-    walked = 0.0
+    walkers = Walkers(world.people, SIM_SEED, ROBOT_RADIUS)
     centres = np.zeros((len(rec.t), 2))
     prev_t, prev_poses = 0.0, rec.poses[0]
     for k, (t, poses) in enumerate(zip(rec.t, rec.poses)):
         for _ in range(int(round((t - prev_t) / STEP))):  # one walk per sim step (a lost record: same poses)
-            pos, ahead = person.position_at(walked), person.heading_at(walked)
-            rel = prev_poses[:, :2] - pos
-            gap = np.hypot(*rel.T) - person.radius - ROBOT_RADIUS
-            if not np.any((gap < PERSON_YIELD_GAP) & (rel @ ahead > 0.0)):
-                walked += person.speed * STEP
-        centres[k] = person.position_at(walked)
+            walkers.step(prev_poses[:, :2], STEP)
+        centres[k] = walkers.positions()[0][0]
         prev_t, prev_poses = t, poses
-    return centres, person.radius
+    return centres, world.people[0].radius
 
 
 def check_missing_and_stale_state(rec: Recording) -> str:
@@ -329,7 +328,6 @@ def test_corridor_and_door(spawn, tmp_path):
     print('\n'.join(report))
 
 
-@pytest.mark.skipif(os.environ.get('FORMATION_RUN_KNOWN_FAILURES') != '1', reason=KNOWN_PERSON_FAILURE)
 def test_person_crossing(spawn, tmp_path):
     world = load_world(WORLDS / 'control_person_crossing.yaml')
     goal = tuple(world.goal)

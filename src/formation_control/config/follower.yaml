@@ -8,6 +8,7 @@
     stale_timeout: 1.0        # formation state older than this stops the robot [s]
     scan_timeout: 1.0         # scan older than this stops the robot [s]
     moving_lag: 0.4           # scan-differencing baseline for moving obstacles (people) [s]
+    frame_chord: 1.0      # formation frame heading: chord over this much leader track [m] (formation_frame.py)
     laser_x: 0.0              # laser position ahead of base_link [m]
     robot_filter_margin: 0.15 # scan points this close to a teammate's footprint are the teammate [m]
     state_topic: /formation/state

@@ -8,8 +8,10 @@
     stale_timeout: 1.0          # formation state older than this stops the leader [s]
     scan_timeout: 1.0           # scan older than this stops the leader [s]
     moving_lag: 0.4             # scan-differencing baseline for moving obstacles [s]
+    frame_chord: 1.0        # formation frame heading: chord over this much leader track [m] (formation_frame.py)
     laser_x: 0.0                # laser position ahead of base_link [m]
     path_topic: /planning/local_path
+    goal_topic: /planning/global_path      # its last point is the mission goal (empty: the local path's end)
     state_topic: /formation/state
     scan_topic: ''              # empty: /<robot_id>/scan
     cmd_vel_topic: ''           # empty: /<robot_id>/cmd_vel

@@ -19,6 +19,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
+from formation_control.core.formation_frame import TrailFrame
 from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command, scan_geometry_ok,
                                            scan_to_points, teammate_sigma)
 from formation_control.core.spring_damper import (Formation, MovingMemory, cap_norm, column_offsets,
@@ -62,6 +63,14 @@ class FollowerNode(Node):
             if not (np.isfinite(value) and value > 0.0):
                 raise ConfigError(f'parameter {name} must be > 0, got {value}')
         self._params, self._guard = declare_controller_params(self)
+        chord = float(declare(self, 'frame_chord', 1.0,
+                              'the formation frame heading is the chord over this much leader track [m] (> 0.2)'))
+        try:
+            self._trail = TrailFrame(chord)
+        except ValueError as exc:
+            raise ConfigError(f'parameter frame_chord: {exc}') from None
+        self._frame = None            # formation frame (3,) of the last state (formation_frame)
+        self._frame_omega = 0.0       # its turn rate [rad/s]
         self._memory = MovingMemory(self._params.moving_memory, self._params.moving_memory_radius)
         self._dt = 1.0 / self._rate
 
@@ -70,7 +79,6 @@ class FollowerNode(Node):
         self._state_stamp = -np.inf   # its header stamp [s]
         self._reject_reason = 'missing'
         self._velocities = None       # (m,2) finite-difference velocities [m/s]
-        self._leader_omega = 0.0
         self._pose_hist: deque = deque(maxlen=POSE_HISTORY)  # (state stamp, own pose (3,))
         self._scans: deque = deque(maxlen=SCAN_HISTORY)  # (stamp, own pose or None, points (k,2))
         self._scan_rx = -np.inf
@@ -118,13 +126,17 @@ class FollowerNode(Node):
                 vel = (checked.poses[:, :2] - self._state.poses[:, :2]) / dt
                 # A relocalisation jump is not a velocity: bound what the dampers may see.
                 vel = cap_norm(vel, MAX_ESTIMATED_SPEED)
-                omega = float(se2.wrap_angle(checked.poses[0, 2] - self._state.poses[0, 2])) / dt
+                frame = self._trail.frame
+                omega = float(se2.wrap_angle(self._trail.update(checked.poses[0])[2] - frame[2])) / dt
                 prev = self._velocities if self._velocities is not None else vel
                 self._velocities = VELOCITY_FILTER * vel + (1.0 - VELOCITY_FILTER) * prev
-                self._leader_omega = VELOCITY_FILTER * omega + (1.0 - VELOCITY_FILTER) * self._leader_omega
+                self._frame_omega = VELOCITY_FILTER * omega + (1.0 - VELOCITY_FILTER) * self._frame_omega
         else:
             self._velocities = np.zeros((len(checked.robot_ids), 2))
-            self._leader_omega = 0.0
+            self._frame_omega = 0.0
+            self._trail.reset(checked.poses[0])
+        # The slots are in the formation frame: the leader's position, heading along its track.
+        self._frame = self._trail.update(checked.poses[0])
         self._state = checked
         self._state_stamp = stamp
         self._state_rx = self._now()
@@ -207,8 +219,8 @@ class FollowerNode(Node):
         moving = self._memory.update(now, se2.compose(state.poses[index], pts3)[:, :2], moving,
                                      np.hypot(points[:, 0], points[:, 1]))
         v, w, clamped, self._u, self._blend = follower_step(
-            index, state.poses, self._velocities, self._leader_omega, self._shape, self._column, points,
-            self._cmd, self._u, self._blend, self._dt, self._params, moving)
+            index, state.poses, self._velocities, self._frame_omega, self._shape, self._column, points,
+            self._cmd, self._u, self._blend, self._dt, self._params, moving, self._frame)
         v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard)
         # Last line of defence: whatever the controller returned, never publish beyond the limits.
         v_safe = float(np.clip(v, -self._params.v_reverse_max, self._params.v_max))

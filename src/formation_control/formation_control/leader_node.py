@@ -22,13 +22,14 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
+from formation_control.core.formation_frame import TrailFrame
 from formation_control.core.leader_strategy import LeaderParams, carrot_point, leader_step
 from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command, scan_geometry_ok,
                                            scan_to_points, teammate_sigma)
 from formation_control.core.spring_damper import (Formation, MovingMemory, admissible_shape_error, column_offsets,
                                                   moving_points)
 from formation_control.core.state_check import StateRejected, check_formation_state
-from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, SCAN_QOS,
+from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, PLAN_QOS, SCAN_QOS,
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
                                           declare_controller_params, diagnostic_array, run,
                                           stamp_seconds, twist)
@@ -71,6 +72,8 @@ class LeaderNode(Node):
             'b_track': declare(self, 'b_track', defaults.b_track, 'pursuit velocity damper [N s/m]'),
         }
         path_topic = str(declare(self, 'path_topic', '/planning/local_path', 'path to follow (map frame)'))
+        goal_topic = str(declare(self, 'goal_topic', '/planning/global_path',
+                                 'global plan whose last point is the mission goal (empty: the local path end)'))
         state_topic = str(declare(self, 'state_topic', '/formation/state', 'formation state topic'))
         scan_topic = str(declare(self, 'scan_topic', '', 'scan topic; empty: /<robot_id>/scan'))
         cmd_topic = str(declare(self, 'cmd_vel_topic', '', 'command topic; empty: /<robot_id>/cmd_vel'))
@@ -85,6 +88,14 @@ class LeaderNode(Node):
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
         self._params, self._guard = declare_controller_params(self)
+        chord = float(declare(self, 'frame_chord', 1.0,
+                              'the formation frame heading is the chord over this much leader track [m] (> 0.2); '
+                              'the same value as the followers\''))
+        try:
+            self._trail = TrailFrame(chord)
+        except ValueError as exc:
+            raise ConfigError(f'parameter frame_chord: {exc}') from None
+        self._frame = None  # formation frame (3,) of the last state: the followers' slots are in it
         self._memory = MovingMemory(self._params.moving_memory, self._params.moving_memory_radius)
         self._dt = 1.0 / self._rate
 
@@ -98,6 +109,7 @@ class LeaderNode(Node):
         self._cmd = np.zeros(2)
         self._u = np.zeros(2)
         self._reached_goal = None
+        self._goal = None  # (2,) the global plan's last point [m, map]; None: the local path's end is the goal
         self._segment = 0
         self._shape_err = 0.0
         self._shape_n = 0
@@ -112,6 +124,8 @@ class LeaderNode(Node):
         self._status_pub = self.create_publisher(MissionStatus, status_topic, STATE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.create_subscription(Path, path_topic, self._on_path, STATE_QOS)
+        if goal_topic:
+            self.create_subscription(Path, goal_topic, self._on_global_path, PLAN_QOS)
         self.create_subscription(FormationState, state_topic, self._on_state, STATE_QOS)
         self.create_subscription(LaserScan, scan_topic or f'/{self._robot_id}/scan', self._on_scan, SCAN_QOS)
         self.create_timer(self._dt, self._on_control_tick)
@@ -134,6 +148,14 @@ class LeaderNode(Node):
                 np.hypot(*(self._path[-1] - self._reached_goal)) > self._leader.goal_tolerance:
             self._reached_goal = None  # a new goal
 
+    def _on_global_path(self, msg: Path) -> None:
+        """Keep the mission goal: the last point of the global plan (map frame)."""
+        if msg.header.frame_id not in ('map', '') or not msg.poses:
+            return
+        goal = np.array([msg.poses[-1].pose.position.x, msg.poses[-1].pose.position.y], dtype=float)
+        if np.all(np.isfinite(goal)):
+            self._goal = goal
+
     def _on_state(self, msg: FormationState) -> None:
         """Validate and keep the formation state."""
         self._counters['states_received'] += 1
@@ -154,6 +176,9 @@ class LeaderNode(Node):
             p0 = msg.absolute_poses[0]
             if np.all(np.isfinite([p0.x, p0.y, p0.theta])):
                 checked.poses[0] = [p0.x, p0.y, p0.theta]
+        if self._state is None or self._state.robot_ids != checked.robot_ids:
+            self._trail.reset(checked.poses[0])
+        self._frame = self._trail.update(checked.poses[0])
         self._state = checked
         self._state_stamp = stamp_seconds(msg.header.stamp)
         self._state_rx = self._now()
@@ -215,7 +240,10 @@ class LeaderNode(Node):
             self._shape = Formation.regular(n, self._spacing)
             self._column = column_offsets(n, self._spacing)
             self._shape_n = n
-        self._shape_err = admissible_shape_error(state.relative[:, :2], self._shape, self._column)
+        # Shape error in the followers' frame (formation_frame), not the leader's: turning in place
+        # towards a door behind it does not stretch the formation (nor stop the leader for it).
+        self._shape_err = admissible_shape_error(se2.relative(self._frame, state.poses)[:, :2], self._shape,
+                                                 self._column)
         stamp, pose_then, points = self._scans[-1]
         pose_then = self._pose_at(stamp, pose_then)
         # The scan is up to a SICK period old: carry it into the current pose (guard and forces use it now).
@@ -243,11 +271,17 @@ class LeaderNode(Node):
         self._counters['guard_stop'] += int(guard_state == GuardState.STOP)
         self._counters['commands'] += 1
         _, self._segment = carrot_point(self._path, state.poses[0], self._leader.lookahead)
+        at_path_end = reached
+        # The local path ends at a waypoint of the global plan; only the plan's last one is the goal. Short
+        # of it the leader waits at the local path's end for the next local path (never latches there).
+        reached = reached and (self._goal is None
+                               or np.hypot(*(self._path[-1] - self._goal)) <= self._leader.goal_tolerance)
         if reached:
             self._reached_goal = self._path[-1].copy()
             self._counters['goals_reached'] += 1
         self._cmd[:] = v, w
-        self._status_text = 'goal reached' if reached else f'following path (guard {guard_state.name})'
+        self._status_text = ('goal reached' if reached else 'at the local path end, waiting for a path' if at_path_end
+                             else f'following path (guard {guard_state.name})')
         self._cmd_pub.publish(twist(v, w))
         self._publish_status(MissionStatus.REACHED if reached else MissionStatus.EXECUTING)
 

@@ -9,7 +9,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from formation_control.core.safety import GuardParams
 from formation_control.node_runtime import ConfigError, run_node as run  # noqa: F401 - re-exported
@@ -18,6 +18,9 @@ from formation_control.core.spring_damper import SpringDamperParams
 # Formation state, paths, commands: reliable, a short queue (the newest matters, none may be corrupted).
 STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
 COMMAND_QOS = STATE_QOS
+# The latched global plan (formation_planning MAP_QOS): a leader started late still gets it.
+PLAN_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                      history=HistoryPolicy.KEEP_LAST, depth=1)
 DIAGNOSTICS_QOS = STATE_QOS
 # Lasers: best effort, keep last 5 (REP 2003 sensor data).
 SCAN_QOS = qos_profile_sensor_data

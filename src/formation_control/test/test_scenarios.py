@@ -36,7 +36,10 @@ def test_formation_passes_a_door_one_robot_at_a_time():
 
 @pytest.mark.parametrize('t_cross,direction', [(12.0, 1.0), (15.0, -1.0), (18.0, 1.0)])
 def test_person_crossing_deforms_the_formation_which_recovers(t_cross, direction):
-    m = sc.run_person(t_cross, direction=direction)
+    # 100 s: with the person on the leader at t = 12 s the leader backs away from them, its track (the
+    # formation frame) turns round and the followers go round it twice; the goal is reached at 87 s
+    # (70 s with the leader-heading frame). The other crossings: 65-66 s.
+    m = sc.run_person(t_cross, direction=direction, duration=100.0)
     assert m['min_clearance'] > 0.1   # nobody touched the person
     assert m['min_robot_distance'] > 2 * ROBOT_RADIUS  # nor each other
     assert m['max_shape_error'] > 0.5  # the formation gave way
@@ -67,3 +70,14 @@ def test_formation_turns_a_corner_and_keeps_its_shape():
     assert r.shape_error.max() < 1.5  # measured 0.89 m at the corner (outer follower lags)
     assert r.shape_error[-1] < 0.05
     assert np.allclose(r.poses[-1, :, 2], np.pi / 2, atol=0.1)  # everyone faces the new direction
+
+
+@pytest.mark.parametrize('leader_x', [9.8, 10.5, 11.5])
+def test_formation_turns_back_through_a_door_behind_it(leader_x):
+    """door_opens geometry: measured min robot distance 1.02-1.27 m, wall clearance 0.09-0.14 m, all robots
+    through the door at 37-54 s, goal reached."""
+    m = sc.run_turn_back(leader_x)
+    assert m['min_clearance'] > 0.05
+    assert m['min_robot_distance'] > 2 * ROBOT_RADIUS + 0.1
+    assert m['all_through_door_at'] < 60.0
+    assert m['reached']

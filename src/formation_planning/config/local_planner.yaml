@@ -15,10 +15,15 @@ local_planner:
     occlusion_margin: 0.05  # a cell is seen free only if its far corner is 5 cm before the first occluder [m]
     occlusion_risk: 0.0     # any cell hit by a feature sample occludes
     robot_radius: 0.3       # teammates occlude as discs [m] (Pioneer 3-AT)
-    footprint_radius: 0.35  # local obstacles inflated by the leader's 0.25 m half-width + 0.1 m [m]
+    footprint_radius: 0.35  # local obstacles inflated by the leader's 0.25 m half-width + 0.1 m [m] (hard)
+    clearance_radius: 1.5   # cells nearer an obstacle than this cost more: paths keep off door jambs and run
+                            # down the middle of a 3 m corridor (0.9: a path 0.5 m off the middle, the door
+                            # trigger missed) [m]
+    clearance_weight: 2.0   # cost factor 1 + 2 at the footprint edge, 1 from clearance_radius (0: off) [1]
     seen_probability: 0.9   # cells with free-space evidence in >= 90 % of pose samples take the observed risk
     obstacle_risk: 0.25     # risk > 0.25 -> obstacle (eq. 16 cost inf); a certain wall on a cell border gives 0.5 + 0.5
     waypoint_spacing: 0.5   # global path -> waypoints [m]
+    target_tie: 0.3         # waypoints within 0.3 m of the least cost-to-go: the furthest is the target [m]
     memory_size: 60.0       # persistent map side without a global map [m]
     seed: 0
     leader_frame: robot0/base_link

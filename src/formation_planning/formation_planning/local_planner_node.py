@@ -70,6 +70,12 @@ class LocalPlannerNode(Node):
                                            'global path decimation into waypoints [m]')),
             memory_size=float(declare(self, 'memory_size', d.memory_size,
                                       'persistent map side when no global map is known [m]')),
+            clearance_radius=float(declare(self, 'clearance_radius', d.clearance_radius,
+                                           'cells nearer an obstacle than this cost more [m]')),
+            clearance_weight=float(declare(self, 'clearance_weight', d.clearance_weight,
+                                           'extra cost factor at the footprint edge (0: off) [1]')),
+            target_tie=float(declare(self, 'target_tie', d.target_tie,
+                                     'waypoints within this of the least cost-to-go: the furthest is the target [m]')),
             seed=int(declare(self, 'seed', d.seed, 'sampling seed')))
         self.leader_frame = str(declare(self, 'leader_frame', 'robot0/base_link', 'frame of the fused features'))
         self.replan_cooldown = float(declare(self, 'replan_cooldown', 5.0, 'min time between replan requests [s]'))
@@ -86,7 +92,10 @@ class LocalPlannerNode(Node):
                    'bearing_bins >= 8, 0 <= gap_bins < bearing_bins / 4'),
                   (p.occlusion_margin >= 0 and p.robot_radius >= 0 and p.footprint_radius >= 0,
                    'occlusion_margin, robot_radius, footprint_radius >= 0'),
-                  (0 <= p.occlusion_risk < 1, 'occlusion_risk in [0, 1)')]
+                  (0 <= p.occlusion_risk < 1, 'occlusion_risk in [0, 1)'),
+                  (math.isfinite(p.target_tie) and p.target_tie >= 0, 'target_tie >= 0'),
+                  (math.isfinite(p.clearance_weight) and p.clearance_weight >= 0 and math.isfinite(p.clearance_radius),
+                   'clearance_weight >= 0, clearance_radius finite')]
         for ok, what in checks:
             if not ok:
                 raise ConfigError(f'bad parameter: need {what}')

@@ -127,3 +127,23 @@ def test_stationary_leader_keeps_its_target():
         again = lp.update(np.zeros(3), feats, rel, np.zeros((6, 6)))
     assert again.ok and again.target == first.target
     assert lp.next_index == 1
+
+
+def test_target_ties_go_to_the_furthest_waypoint():
+    from formation_planning.core.local_planner import target_index
+    togo = np.array([10.0, 9.9, 9.95, 10.1, np.inf, 12.0])
+    assert target_index(togo, 0.0) == 1        # the bare least cost-to-go
+    assert target_index(togo, 0.3) == 3        # 10.1 <= 9.9 + 0.3: the furthest tie
+    assert target_index(togo, 5.0) == 5        # inf never qualifies
+
+
+def test_clearance_cost_decays_from_the_footprint_edge():
+    from formation_planning.core.local_planner import clearance_cost
+    wall = np.zeros((21, 41), dtype=bool)
+    wall[:, 0] = True                          # a wall along the first column, 0.05 m cells
+    k = clearance_cost(wall, 0.05, 0.35, 0.9, 2.0)
+    assert k[10, 0] == pytest.approx(3.0)      # at (inside) the footprint: 1 + weight
+    assert k[10, 7] == pytest.approx(3.0)      # 0.35 m: the footprint edge
+    assert k[10, 12] == pytest.approx(1.0 + 2.0 * (0.9 - 0.6) / 0.55)
+    assert np.all(k[:, 18:] == 1.0)            # >= 0.9 m: unchanged
+    assert np.all(clearance_cost(wall, 0.05, 0.35, 0.9, 0.0) == 1.0)  # off

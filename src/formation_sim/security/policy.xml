@@ -150,6 +150,7 @@
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
             <topic>/formation/state</topic>
+            <topic>/planning/global_path</topic>
             <topic>/planning/local_path</topic>
             <topic>/robot0/scan</topic>
           </topics>

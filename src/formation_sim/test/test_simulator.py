@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from formation_sim.core.robot import clearance
-from formation_sim.core.simulator import Simulator, formation_offsets
+from formation_sim.core.simulator import PERSON_PATIENCE, Simulator, formation_offsets
 from formation_sim.core.world import load_world
 
 from conftest import SHIPPED, WORLDS
@@ -124,3 +124,76 @@ def test_people_walk_their_loops_and_yield_to_a_robot_ahead():
     sim.robots[0].pose = np.array([29.5, -6.0, 0.0])
     sim.step(0.05)
     assert sim.people()[0][0][0] == pytest.approx(before[0] + person.speed * 0.05)
+
+
+def _waiting_robot_scenario(patience: float | None, duration: float = 60.0) -> dict:
+    """Issue 6 deadlock geometry (control_person_crossing): a robot at the mouth of the side corridor the
+    person walks out of, heading along the main corridor, that stands while the person's disc is within
+    0.6 m of its own in its front half (as the follower's guard and repulsion held robot2) and drives on
+    at 0.5 m/s otherwise; it arrives there with the person (stands until the person first is that near).
+    The person stops with the robot within PERSON_YIELD_GAP ahead of them."""
+    sim = Simulator(load_world(WORLDS / 'control_person_crossing.yaml'), 1, seed=0)
+    if patience is not None:
+        sim.walkers.patience[:] = patience
+    robot = sim.robots[0]
+    robot.pose = np.array([13.4, -1.2, 0.0])
+    person = sim.world.people[0]  # (14, -11) <-> (14, 11) at 0.4 m/s
+    held = 0.0
+    min_gap, track, arrived = np.inf, [], False
+    for _ in range(int(round(duration / 0.05))):
+        centre = sim.people()[0][0]
+        rel = centre - robot.pose[:2]
+        ahead = rel @ np.array([math.cos(robot.pose[2]), math.sin(robot.pose[2])])
+        gap = np.hypot(*rel) - person.radius - sim.limits.radius
+        robot_waits = ahead > 0.0 and gap < 0.6
+        arrived = arrived or robot_waits
+        robot_waits = robot_waits or not arrived
+        robot.command(0.0 if robot_waits else 0.5, 0.0, sim.time)
+        before = sim.people_walked[0]
+        sim.step(0.05)
+        held += 0.05 * (arrived and robot_waits and sim.people_walked[0] == before)
+        min_gap = min(min_gap, gap)
+        track.append(sim.people()[0][0].copy())
+    return {'held_both': held, 'min_gap': min_gap, 'track': np.array(track), 'robot': robot.pose.copy(),
+            'collisions': sim.collisions}
+
+
+def test_person_gives_way_to_a_waiting_robot_no_deadlock():
+    # Without patience (the old model) the two wait for each other for ever: the person never reaches
+    # the main corridor's far side and the robot never passes x = 14.
+    stuck = _waiting_robot_scenario(patience=np.inf)
+    assert stuck['track'][:, 1].max() < -2.0 and stuck['robot'][0] < 13.5
+    assert stuck['held_both'] > 30.0
+    # With the shipped model the person waits its patience (2-4 s), steps back along its path, the robot
+    # drives on, and the person crosses after it; nobody touches anybody.
+    run = _waiting_robot_scenario(patience=None)
+    assert run['held_both'] <= PERSON_PATIENCE[1] + 0.05
+    assert run['robot'][0] > 25.0
+    assert run['track'][:, 1].max() > 2.0  # the person crossed the main corridor
+    assert run['min_gap'] > 0.0 and run['collisions'] == 0
+    np.testing.assert_allclose(run['track'][:, 0], 14.0)  # always on its own path (walls: none there)
+    # Deterministic: same seed, same walk.
+    np.testing.assert_array_equal(_waiting_robot_scenario(patience=None)['track'], run['track'])
+
+
+def test_person_patience_is_seeded_and_bounded():
+    world = load_world(WORLDS / 'loop_250m.yaml')
+    a, b = Simulator(world, 1, seed=3).walkers.patience, Simulator(world, 1, seed=3).walkers.patience
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, Simulator(world, 1, seed=4).walkers.patience)
+    assert np.all((a >= PERSON_PATIENCE[0]) & (a <= PERSON_PATIENCE[1]))
+
+
+def test_person_boxed_in_stands_and_never_walks_into_a_robot():
+    sim = Simulator(load_world(WORLDS / 'loop_250m.yaml'), 2, seed=0)
+    for _ in range(20):
+        sim.step(0.05)
+    centre = sim.people()[0][0].copy()  # [28.6, -2] walking +x
+    sim.robots[0].pose = np.array([centre[0] + 1.0, -2.0, 0.0])
+    sim.robots[1].pose = np.array([centre[0] - 1.0, -2.0, 0.0])
+    for _ in range(400):  # 20 s: several patience cycles
+        for r in sim.robots:
+            r.command(0.0, 0.0, sim.time)
+        sim.step(0.05)
+        assert abs(sim.people()[0][0][0] - centre[0]) < 1e-9
+    assert sim.collisions == 0

@@ -5,6 +5,10 @@
 #   side corridor x 13..15, y -12..12    person p1 walks (14, -11) <-> (14, 11) at 0.4 m/s
 #                                        (on the main corridor axis at t = 27.5 s if not held up,
 #                                        when the leader is ~1 m before x = 14)
+# The person yields (stands while a robot's disc is within 0.5 m ahead) and, held up for their
+# patience (2-4 s, from the sim's seed), gives way: up to 1 m back along the path, stands aside
+# while a robot is within 1.5 m ahead (at most the patience again), walks on (formation_sim
+# core/simulator.py Walkers): a follower and the person can no longer wait for each other for ever.
 name: control_person_crossing
 base_frame: {x: 0.0, y: 0.0, yaw_deg: 0.0}
 start: {x: 3.0, y: 0.0, yaw_deg: 0.0}

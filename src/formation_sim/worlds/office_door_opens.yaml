@@ -22,7 +22,8 @@ doors:
     segment: [[8.0, 1.5], [9.4, 1.5]]
     open: false
     mapped_open: false
-    trigger: {robot: robot0, within: [10.0, 0.0, 0.4], open: true}
+    trigger: {robot: robot0, within: [10.3, 0.0, 0.7], open: true}  # entered at x >= 9.6 on the axis: the door
+                                                                    # (x <= 9.4) is behind the SICK's 180 deg; +-0.7 m across
     schedule: [{time: 60.0, open: true}]
 mapping_route:
   - [[0.0, 0.0], [25.5, 0.0], [25.5, 3.0], [0.0, 3.0]]

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation_control.core import se2
-from formation_control.core.spring_damper import (SpringDamperParams, force_to_unicycle, repulsion_force,
-                                                  saturate_command)
+from formation_control.core.spring_damper import (SpringDamperParams, cap_norm, force_to_unicycle,
+                                                  repulsion_force, saturate_command)
 
 
 @dataclass(frozen=True)
@@ -123,15 +123,41 @@ def leader_step(path: np.ndarray, pose: np.ndarray, shape_err: float, scan_point
     carrot, _ = carrot_point(path, pose, params.lookahead)
     to_carrot = carrot - pose[:2]
     dist = float(np.hypot(to_carrot[0], to_carrot[1]))
-    direction = to_carrot / dist if dist > 1e-9 else np.array([np.cos(pose[2]), np.sin(pose[2])])
-    if v_pp == 0.0 and omega_pp != 0.0:
-        direction = direction * 0.0  # turning in place towards the carrot: no translation wanted
-    u_target = v_pp * direction
+    path_dir = to_carrot / dist if dist > 1e-9 else np.array([np.cos(pose[2]), np.sin(pose[2])])
+    # Turning in place towards the carrot: no translation wanted.
+    u_target = np.zeros(2) if (v_pp == 0.0 and omega_pp != 0.0) else v_pp * path_dir
     u = np.asarray(virtual_velocity, dtype=float)
-    rep_local = repulsion_force(scan_points, sd_params, moving)
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    rep_world = np.array([c * rep_local[0] - s * rep_local[1], s * rep_local[0] + c * rep_local[1]])
+    # Static obstacles may slow the pursuit to 20 % at least (a door's jambs), never stop or reverse it.
+    rep_world = leader_repulsion(scan_points, pose, path_dir, sd_params, moving,
+                                 max_back=0.8 * params.b_track * float(np.hypot(*u_target)))
     force = params.b_track * (u_target - u) + rep_world
     carrot_heading = float(np.arctan2(to_carrot[1], to_carrot[0]))
     v, omega, clamped, u = force_to_unicycle(force, pose, u, previous, dt, sd_params, rest_heading=carrot_heading)
     return v, omega, False, clamped, u
+
+
+def leader_repulsion(scan_points: np.ndarray, pose: np.ndarray, path_dir: np.ndarray,
+                     sd_params: SpringDamperParams, moving: np.ndarray | None = None,
+                     max_back: float = 0.0) -> np.ndarray:
+    """Return the leader's obstacle repulsion (2,) in the map: static obstacles push it back by max_back [N] at most.
+
+    Moving points (people) repel fully: the leader gives way to them like
+    the followers (paper 4.3). Static points centre it, and their push
+    against the path direction path_dir (2,, unit, map) is limited to
+    max_back, less than the pursuit's pull: they slow the leader, never
+    stop it. The local path already keeps its inflation from the obstacles
+    and the guard stops the leader in front of what it would hit; a full static push made
+    the leader stand in front of the door it was meant to pass (door_opens:
+    the door jambs' repulsion, capped at 3 N, against a 0.2 N pull of the
+    slowed pursuit: the virtual velocity pointed behind the robot).
+    """
+    points = np.asarray(scan_points, dtype=float).reshape(-1, 2)
+    moving = np.zeros(points.shape[0], dtype=bool) if moving is None else np.asarray(moving, dtype=bool)
+    static = repulsion_force(points[~moving], sd_params)
+    people = repulsion_force(points[moving], sd_params, np.ones(int(np.sum(moving)), dtype=bool))
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    rot = np.array([[c, -s], [s, c]])
+    static, people = rot @ static, rot @ people
+    along = float(static @ path_dir)
+    excess = min(0.0, along + max(max_back, 0.0))  # the backward push beyond max_back
+    return cap_norm(static - excess * path_dir + people, sd_params.f_repulsion_max)

@@ -12,7 +12,7 @@ import numpy as np
 
 from formation_control.core.simulation import (SimulationResult, disc_points, settling_time,
                                                simulate_formation, wall_points)
-from formation_control.core.spring_damper import Formation
+from formation_control.core.spring_damper import Formation, SpringDamperParams
 
 SPACING = 2.0          # triangle side [m]
 RECOVERED_ERROR = 0.2  # shape error below which the shape counts as recovered [m] (10 % of the side)
@@ -120,3 +120,26 @@ def run_person(t_cross: float, x_cross: float = 6.0, direction: float = 1.0, spe
             'recovery_time': float(result.t[settled] - result.t[peak]) if recovered else float('inf'),
             'recovery_distance': float(np.hypot(*(result.poses[settled, 0, :2] - result.poses[peak, 0, :2])))
             if recovered else float('inf'), 'result': result}
+
+
+def run_turn_back(leader_x: float = 10.5, duration: float = 90.0) -> dict:
+    """The door_opens turn (paper Fig. 4): the door to take lies behind the formation; return metrics.
+
+    Two 3 m corridors share a wall with a 1.4 m door at x 8.0-9.4
+    (formation_sim world office_door_opens); the 1.5 m triangle stands in
+    the south corridor with its leader at (leader_x, 0) heading east, and
+    the path turns back through the door and west along the north
+    corridor. The robots never reverse (v_reverse_max 0, as in the nodes).
+    """
+    formation = Formation.regular(3, 1.5)
+    poses = np.zeros((3, 3))
+    poses[:, :2] = formation.offsets + [leader_x, 0.0]
+    segments = [(-2.0, -1.5, 28.0, -1.5), (28.0, -1.5, 28.0, 4.5), (28.0, 4.5, -2.0, 4.5),
+                (-2.0, 4.5, -2.0, -1.5), (-2.0, 1.5, 8.0, 1.5), (9.4, 1.5, 23.0, 1.5)]
+    walls = np.concatenate([wall_points(*s) for s in segments])
+    path = np.array([[leader_x, 0.0], [9.2, 0.6], [8.7, 1.5], [8.0, 2.8], [2.0, 3.0]])
+    result = simulate_formation(formation, poses, path, duration, obstacles=lambda t: walls,
+                                params=SpringDamperParams(v_reverse_max=0.0))
+    north = np.all(result.poses[:, :, 1] > 1.5 + 0.4, axis=1)  # every disc through the door
+    return {**_metrics(result), 'all_through_door_at': float(result.t[np.argmax(north)]) if np.any(north)
+            else float('inf'), 'result': result}

@@ -14,9 +14,10 @@ from typing import Callable
 import numpy as np
 
 from formation_control.core import se2
+from formation_control.core.formation_frame import TrailFrame
 from formation_control.core.formation_model import unicycle_increment
 from formation_control.core.leader_strategy import LeaderParams, leader_step
-from formation_control.core.safety import GuardParams, guard_command
+from formation_control.core.safety import GuardParams, disc_outline, guard_command
 from formation_control.core.spring_damper import (Formation, SpringDamperParams, admissible_shape_error,
                                                   column_offsets, follower_step, moving_points,
                                                   robot_velocity, saturate_command,
@@ -62,11 +63,15 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
                        params: SpringDamperParams = SpringDamperParams(),
                        leader_params: LeaderParams = LeaderParams(),
                        guard: GuardParams = GuardParams(rear_visible=True),  # ideal full-circle scans
-                       sensor_range: float = 4.0, moving_lag: int = 4) -> SimulationResult:
+                       sensor_range: float = 4.0, moving_lag: int = 4, frame_chord: float = 1.0,
+                       teammates_in_guard: bool = True) -> SimulationResult:
     """Simulate the closed loop for ``duration`` [s]; path None keeps the leader still.
 
     Moving obstacle points are found by differencing each robot's scan with
-    its scan ``moving_lag`` steps earlier (moving_points).
+    its scan ``moving_lag`` steps earlier (moving_points). The followers'
+    slots are in the formation frame (TrailFrame, chord ``frame_chord``);
+    with teammates_in_guard every robot's guard also sees its teammates'
+    footprint discs, as the nodes' guards do (from the formation state).
     """
     poses = np.array(initial_poses, dtype=float)
     n = poses.shape[0]
@@ -80,10 +85,14 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
     virtual = np.zeros((n, 2))
     out_b = []
     history: list = []
+    trail = TrailFrame(frame_chord)
+    frame = trail.update(poses[0])
     for k in range(steps):
         t = k * dt
         pts = obstacles(t) if obstacles is not None else np.zeros((0, 2))
-        rel = se2.relative(poses[0], poses)[:, :2]
+        previous_frame, frame = frame, trail.update(poses[0])
+        frame_omega = float(se2.wrap_angle(frame[2] - previous_frame[2])) / dt
+        rel = se2.relative(frame, poses)[:, :2]
         err = admissible_shape_error(rel, formation, column)
         velocities = np.stack([robot_velocity(poses[i], cmds[i]) for i in range(n)])
         new = np.zeros((n, 2))
@@ -96,6 +105,12 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
         else:
             moving = [None] * n
         history.append((poses.copy(), scans))
+
+        def guard_points(i: int) -> np.ndarray:
+            if not teammates_in_guard or n < 2:
+                return scans[i]
+            mates = se2.relative(poses[i], np.delete(poses, i, axis=0))[:, :2]
+            return np.concatenate([scans[i], disc_outline(mates, np.full(n - 1, guard.robot_radius))])
         del history[:-moving_lag]
         if path is not None and not reached:
             v, w, reached, c, virtual[0] = leader_step(path, poses[0], err, scans[0], cmds[0], virtual[0], dt,
@@ -103,16 +118,16 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
         else:
             v, w, c = saturate_command(0.0, 0.0, cmds[0], dt, params)
         clamped += c
-        v, w, state, _ = guard_command(v, w, scans[0], guard)
+        v, w, state, _ = guard_command(v, w, guard_points(0), guard)
         stops += int(state == 2)
         new[0] = v, w
         for i in range(1, n):
             scan = scans[i]
-            v, w, c, virtual[i], blends[i] = follower_step(i, poses, velocities, cmds[0, 1], formation,
+            v, w, c, virtual[i], blends[i] = follower_step(i, poses, velocities, frame_omega, formation,
                                                            column, scan, cmds[i], virtual[i], blends[i],
-                                                           dt, params, moving[i])
+                                                           dt, params, moving[i], frame)
             clamped += c
-            v, w, state, _ = guard_command(v, w, scan, guard)
+            v, w, state, _ = guard_command(v, w, guard_points(i), guard)
             stops += int(state == 2)
             new[i] = v, w
         cmds = new
@@ -120,7 +135,7 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
         out_t.append(t + dt)
         out_p.append(poses.copy())
         out_c.append(cmds.copy())
-        rel = se2.relative(poses[0], poses)[:, :2]
+        rel = se2.relative(trail.frame, poses)[:, :2]
         out_e.append(shape_error(rel, formation.offsets))
         out_b.append(blends.copy())
         out_cl.append(obstacle_clearance(poses[:, :2], pts, guard.robot_radius))

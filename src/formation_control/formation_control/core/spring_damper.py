@@ -43,6 +43,7 @@ import numpy as np
 from formation_control.core import se2
 
 EPS_DISTANCE = 1e-6  # below this a link or clearance is treated as zero [m]
+PATH_RAMP = 0.15     # lateral band over which an obstacle point's weight goes from in-path to side [m]
 
 
 @dataclass(frozen=True)
@@ -213,8 +214,11 @@ def _sector_repulsion(points: np.ndarray, influence: float, gain: float, side_we
     c = np.maximum(clearance[chosen], 0.02)
     # Points in the swept path ahead (x > 0, |y| < radius) push fully, others with side_weight: a robot
     # driving along a wall or through a door is not bounced off its sides, one heading into it is.
-    in_path = (points[chosen, 0] > 0.0) & (np.abs(points[chosen, 1]) < params.robot_radius)
-    weight = np.where(in_path, 1.0, side_weight)
+    # The weight ramps from full at |y| <= radius - PATH_RAMP to side_weight at |y| >= radius: a step there
+    # made a follower aligned with a door flip its push from jamb to jamb as its heading wobbled.
+    lateral = np.abs(points[chosen, 1])
+    ramp = np.clip((params.robot_radius - lateral) / PATH_RAMP, 0.0, 1.0) * (points[chosen, 0] > 0.0)
+    weight = side_weight + (1.0 - side_weight) * ramp
     magnitude = weight * gain * (1.0 / c - 1.0 / influence)
     away = -points[chosen] / np.maximum(rng[chosen], EPS_DISTANCE)[:, None]
     return np.sum(magnitude[:, None] * away, axis=0)
@@ -437,14 +441,16 @@ class Formation:
 
 def follower_force(index: int, poses: np.ndarray, velocities: np.ndarray, leader_omega: float,
                    formation: Formation, scan_points: np.ndarray, params: SpringDamperParams,
-                   moving: np.ndarray | None = None) -> np.ndarray:
+                   moving: np.ndarray | None = None, frame: np.ndarray | None = None) -> np.ndarray:
     """Return the total virtual force (2,) in the map on follower ``index`` (Algorithm 2's strategy).
 
     poses (n,3) and velocities (n,2) of all robots in the map, row 0 the
-    leader; scan_points (k,2) in the follower's own frame.
+    leader; scan_points (k,2) in the follower's own frame. frame (3,): the
+    formation frame the slots and rest bearings are in (formation_frame;
+    None: the leader's pose), leader_omega its turn rate [rad/s].
     """
     positions = poses[:, :2]
-    leader = poses[0]
+    leader = poses[0] if frame is None else np.asarray(frame, dtype=float)
     args = (leader[2], formation.links, formation.d0, formation.theta0, params)
     springs = link_forces(positions, np.zeros_like(velocities), *args)[index]
     dampers = link_forces(positions, velocities, *args)[index] - springs
@@ -561,8 +567,8 @@ def admissible_shape_error(relative_positions: np.ndarray, base: Formation, colu
 def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_omega: float,
                   base: Formation, column: np.ndarray, scan_points: np.ndarray, previous: np.ndarray,
                   virtual_velocity: np.ndarray, previous_blend: float, dt: float,
-                  params: SpringDamperParams, moving: np.ndarray | None = None
-                  ) -> tuple[float, float, bool, np.ndarray, float]:
+                  params: SpringDamperParams, moving: np.ndarray | None = None,
+                  frame: np.ndarray | None = None) -> tuple[float, float, bool, np.ndarray, float]:
     """Return (v, omega, clamped, u, blend): one follower's decision (paper Algorithm 2, decideFollowerStrategy).
 
     poses (n,3), velocities (n,2) in the map (row 0 leader); scan_points
@@ -570,14 +576,16 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
     virtual mass velocity. The shape narrows towards the column where the
     follower's scan shows less free width than its slot needs, then the
     spring-damper force moves the virtual mass and becomes a saturated
-    unicycle command. The guard is applied by the caller.
+    unicycle command. frame (3,): the formation frame (formation_frame.TrailFrame;
+    None: the leader's pose). The guard is applied by the caller.
     """
+    frame = np.asarray(poses[0] if frame is None else frame, dtype=float)
     scan_points = np.asarray(scan_points, dtype=float).reshape(-1, 2)
     keep = np.all(np.isfinite(scan_points), axis=1)
     if moving is not None:
         moving = np.asarray(moving, dtype=bool)[keep]
     scan_points = scan_points[keep]
-    rel = se2.relative(poses[0], poses[index])
+    rel = se2.relative(frame, poses[index])
     pts3 = np.zeros((scan_points.shape[0], 3))
     pts3[:, :2] = scan_points
     pts_leader = se2.compose(rel, pts3)[:, :2]
@@ -589,7 +597,7 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
     # so the dampers damp u directly (no wind-up of a lateral u the unicycle cannot realise at once).
     velocities = np.array(velocities, dtype=float)
     velocities[index] = virtual_velocity
-    force = follower_force(index, poses, velocities, leader_omega, shape, scan_points, params, moving)
+    force = follower_force(index, poses, velocities, leader_omega, shape, scan_points, params, moving, frame)
     v, omega, clamped, u = force_to_unicycle(force, poses[index], virtual_velocity, previous, dt, params,
-                                             rest_heading=float(poses[0, 2]))
+                                             rest_heading=float(frame[2]))
     return v, omega, clamped, u, blend

@@ -42,10 +42,13 @@ class LocalParams:
     occlusion_risk: float = 0.0  # observed cells with risk above this occlude the lasers [1]
     robot_radius: float = 0.3  # teammates occlude as discs of this radius [m] (Pioneer 3-AT half-width)
     footprint_radius: float = 0.35  # local obstacles inflated by the leader's 0.25 m half-width + 0.1 m [m]
+    clearance_radius: float = 1.5  # cells nearer an obstacle than this cost more (clearance_cost) [m]
+    clearance_weight: float = 2.0  # extra cost factor at the footprint edge, falling to 0 at clearance_radius [1]
     seen_probability: float = 0.9  # a cell updates the persistent map if seen with p >= this [1]
     obstacle_risk: float = 0.25  # a cell is an obstacle (eq. 16 cost inf) if risk > this [1] (README)
     waypoint_spacing: float = 0.5  # global path decimation [m]
     memory_size: float = 60.0  # side of the world-anchored persistent map [m]
+    target_tie: float = 0.3  # waypoints within this of the least cost-to-go tie: the furthest is the target [m]
     seed: int = 0
 
 
@@ -222,6 +225,38 @@ def fov_probability(grid: GridSpec, rel_poses: np.ndarray, rel_cov: np.ndarray, 
                                   np.zeros((0, 2)), Occlusion(robot_radius=0.0), want_fov=True)[1]
 
 
+def clearance_cost(obstacle: np.ndarray, resolution: float, footprint: float, radius: float,
+                   weight: float) -> np.ndarray:
+    """Return the cost factor (H, W) >= 1 that keeps paths off obstacles (beyond the paper's eq. 16).
+
+    1 + weight * clip((radius - d) / (radius - footprint), 0, 1), d the distance of a cell
+    from the nearest obstacle cell (Euclidean distance transform) [m], as a Nav2 inflation
+    layer decays. The hard footprint inflation alone gave shortest paths that grazed its edge:
+    round a door jamb with a 0.4 m robot disc 0.02 m from the jamb (door_opens: the leader's
+    guard and repulsion stopped it in the door), and pure pursuit cuts a corner further still.
+    """
+    if weight <= 0.0 or radius <= footprint or not np.any(obstacle):
+        return np.ones(obstacle.shape)
+    from scipy.ndimage import distance_transform_edt  # local: only the planners need scipy.ndimage
+    d = distance_transform_edt(~obstacle) * resolution
+    return 1.0 + weight * np.clip((radius - d) / (radius - footprint), 0.0, 1.0)
+
+
+def target_index(togo: np.ndarray, tie: float) -> int:
+    """Return the index of the target among candidate waypoints (in path order) of cost-to-go togo (inf: unreachable).
+
+    The least cost-to-go (paper Fig. 4), ties within ``tie`` [m] going to the
+    furthest waypoint: along a straight stretch every waypoint's local cost
+    plus remaining global length is about the same, and the bare argmin then
+    picked one just ahead of the leader as often as the far ones (door_opens:
+    the target flickered between waypoints 78 and 90 and a path 0.25 m long
+    made the leader stop short of the goal).
+    """
+    togo = np.asarray(togo, dtype=float)
+    best = float(np.min(togo))
+    return int(np.nonzero(togo <= best + max(tie, 0.0))[0][-1])
+
+
 def decimate_path(xy: np.ndarray, spacing: float) -> np.ndarray:
     """Return waypoints (k, 2) [m] along a path at about spacing [m], always keeping the last point."""
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
@@ -391,16 +426,23 @@ class LocalPlanner:
         obstacle = inflate(raw, p.footprint_radius, grid.resolution)
         obstacle[self._own] = raw[self._own]
         cost = cost_field(risk, obstacle)
+        keep_off = clearance_cost(raw, grid.resolution, p.footprint_radius, p.clearance_radius, p.clearance_weight)
         t3 = time.perf_counter()
-        result = self._plan(leader, cost, map_xy)
+        result = self._plan(leader, cost, map_xy, keep_off)
         t4 = time.perf_counter()
         result.risk, result.seen, result.grid, result.obstacle = risk, seen, grid, obstacle
         result.timing_ms = {'local_map': 1e3 * (t1 - t0), 'fov': 1e3 * (t2 - t1), 'gate_cost': 1e3 * (t3 - t2),
                             'plan': 1e3 * (t4 - t3), 'total': 1e3 * (t4 - t0)}
         return result
 
-    def _plan(self, leader: np.ndarray, cost: np.ndarray, map_xy: np.ndarray) -> LocalResult:
-        """Return the min-cost path to the reachable waypoint of least cost-to-go (paper Fig. 4)."""
+    def _plan(self, leader: np.ndarray, cost: np.ndarray, map_xy: np.ndarray,
+              keep_off: np.ndarray | None = None) -> LocalResult:
+        """Return the min-cost path to the reachable waypoint of least cost-to-go (paper Fig. 4).
+
+        The target is chosen on the eq. 15-16 cost; the path to it is planned on cost x keep_off
+        (clearance_cost), which keeps it off obstacles without making every door look dearer than
+        the waypoint in front of it.
+        """
         if len(self.waypoints) == 0:
             return LocalResult(False, False, 'no global path')
         grid = self.grid
@@ -429,8 +471,10 @@ class LocalPlanner:
         if blocked >= 0:
             return LocalResult(False, True, f'dead end: the global path is blocked at waypoint {blocked} '
                                             'inside the local map', target=blocked)
-        k = int(np.argmin(togo))
+        k = target_index(togo, self.p.target_tie)
         g = grid_graph(*grid.shape)
+        if keep_off is not None and np.any(keep_off > 1.0):
+            _, pred = total_cost(cost * keep_off, start, grid.resolution)
         nodes = path_from_predecessors(pred, int(g.node(*start)), int(g.node(r[k], col[k])))
         cells = g.cell(nodes)
         path = map_xy.reshape(grid.height, grid.width, 2)[cells[:, 0], cells[:, 1]]
