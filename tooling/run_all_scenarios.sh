@@ -3,7 +3,7 @@
 # Runs every scenario of mission.launch.yaml (tooling/run_demo.sh each, one after the other)
 # and writes RESULTS_DIR/scenarios.md: one row per run from its summary.json.
 # Runs: door_opens, door_risky, door_safe with 3 robots; door_opens with 2 and 5; loop_250m
-# with 3. Each run is bounded by DEMO_WALL_TIMEOUT (default 270 s). Exit 0 only if every run
+# with 3. Each run is bounded by DEMO_WALL_TIMEOUT (default 270 s for door_opens, 900 s otherwise). Exit 0 only if every run
 # reached its goal with zero collisions (the table is written either way).
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

@@ -4,8 +4,8 @@
 # prints the monitor's progress lines and the summary, and exits 0 only if
 # results/<scenario>/summary.json says the goal was reached with zero collisions.
 # Environment: RESULTS_DIR (default results), REAL_TIME_FACTOR (default: the scenario's, see
-# below), DEMO_WALL_TIMEOUT [s] (default 270: `make demo` must end within 5 minutes), VERBOSE=1
-# prints every node's output.
+# below), DEMO_WALL_TIMEOUT [s] (default 270 for door_opens: `make demo` must end within 5 minutes;
+# 900 for the other scenarios), VERBOSE=1 prints every node's output.
 set -uo pipefail
 scenario="${1:-door_opens}"
 robots="${2:-3}"
@@ -23,7 +23,10 @@ rtf="${REAL_TIME_FACTOR:-$rtf_default}"
 # on how loaded this shared 2-core machine is; the pipeline's wall latency is still measured
 # (leader_cycle_ms). LOCKSTEP=0 runs free in real time x REAL_TIME_FACTOR instead.
 lockstep=$([[ "${LOCKSTEP:-1}" == 0 ]] && echo false || echo true)
-wall_timeout="${DEMO_WALL_TIMEOUT:-270}"
+# 270 s for the default scenario (`make demo` within 5 minutes); the others drive far longer routes
+# (door_risky: 300 s of sim time, 476 s wall here, to the goal via the replanned corridor).
+wall_default=$([[ "$scenario" == door_opens ]] && echo 270 || echo 900)
+wall_timeout="${DEMO_WALL_TIMEOUT:-$wall_default}"
 summary="$results/$scenario/summary.json"
 mkdir -p "$results/$scenario"
 rm -f "$summary" "$results/$scenario/md_ekf_checkpoint.npz"  # a checkpoint of an earlier run is not a restart

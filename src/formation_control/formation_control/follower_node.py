@@ -19,11 +19,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
-from formation_control.core.formation_frame import TrailFrame
+from formation_control.core.formation_frame import COLUMN_FOLLOWERS, TRACK_MARGIN, TrailFrame
 from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command, scan_geometry_ok,
                                            scan_to_points, teammate_sigma)
-from formation_control.core.spring_damper import (Formation, MovingMemory, cap_norm, column_offsets,
-                                                  follower_step, moving_points)
+from formation_control.core.spring_damper import Formation, MovingMemory, cap_norm, follower_step, moving_points
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, SCAN_QOS,
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
@@ -66,7 +65,7 @@ class FollowerNode(Node):
         chord = float(declare(self, 'frame_chord', 1.0,
                               'the formation frame heading is the chord over this much leader track [m] (> 0.2)'))
         try:
-            self._trail = TrailFrame(chord)
+            self._trail = TrailFrame(chord, keep=COLUMN_FOLLOWERS * self._spacing + TRACK_MARGIN)
         except ValueError as exc:
             raise ConfigError(f'parameter frame_chord: {exc}') from None
         self._frame = None            # formation frame (3,) of the last state (formation_frame)
@@ -198,7 +197,6 @@ class FollowerNode(Node):
         n = len(state.robot_ids)
         if n != self._shape_n:
             self._shape = Formation.regular(n, self._spacing)
-            self._column = column_offsets(n, self._spacing)
             self._shape_n = n
         stamp, pose_then, points = self._scans[-1]
         pose_then = self._pose_at(stamp, pose_then)
@@ -218,9 +216,11 @@ class FollowerNode(Node):
         pts3[:, :2] = points
         moving = self._memory.update(now, se2.compose(state.poses[index], pts3)[:, :2], moving,
                                      np.hypot(points[:, 0], points[:, 1]))
+        # The column a narrow passage blends towards lies along the leader's track (formation_frame).
+        column = self._trail.track_column(self._spacing, n)
         v, w, clamped, self._u, self._blend = follower_step(
-            index, state.poses, self._velocities, self._frame_omega, self._shape, self._column, points,
-            self._cmd, self._u, self._blend, self._dt, self._params, moving, self._frame)
+            index, state.poses, self._velocities, self._frame_omega, self._shape, column, points,
+            self._cmd, self._u, self._blend, self._dt, self._params, moving, self._frame, self._trail.track())
         v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard)
         # Last line of defence: whatever the controller returned, never publish beyond the limits.
         v_safe = float(np.clip(v, -self._params.v_reverse_max, self._params.v_max))

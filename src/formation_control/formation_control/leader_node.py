@@ -22,12 +22,11 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
-from formation_control.core.formation_frame import TrailFrame
+from formation_control.core.formation_frame import COLUMN_FOLLOWERS, TRACK_MARGIN, TrailFrame
 from formation_control.core.leader_strategy import LeaderParams, carrot_point, leader_step
 from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command, scan_geometry_ok,
                                            scan_to_points, teammate_sigma)
-from formation_control.core.spring_damper import (Formation, MovingMemory, admissible_shape_error, column_offsets,
-                                                  moving_points)
+from formation_control.core.spring_damper import Formation, MovingMemory, admissible_shape_error, moving_points
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, PLAN_QOS, SCAN_QOS,
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
@@ -92,7 +91,7 @@ class LeaderNode(Node):
                               'the formation frame heading is the chord over this much leader track [m] (> 0.2); '
                               'the same value as the followers\''))
         try:
-            self._trail = TrailFrame(chord)
+            self._trail = TrailFrame(chord, keep=COLUMN_FOLLOWERS * self._spacing + TRACK_MARGIN)
         except ValueError as exc:
             raise ConfigError(f'parameter frame_chord: {exc}') from None
         self._frame = None  # formation frame (3,) of the last state: the followers' slots are in it
@@ -238,12 +237,11 @@ class LeaderNode(Node):
         n = len(state.robot_ids)
         if n != self._shape_n:
             self._shape = Formation.regular(n, self._spacing)
-            self._column = column_offsets(n, self._spacing)
             self._shape_n = n
         # Shape error in the followers' frame (formation_frame), not the leader's: turning in place
         # towards a door behind it does not stretch the formation (nor stop the leader for it).
         self._shape_err = admissible_shape_error(se2.relative(self._frame, state.poses)[:, :2], self._shape,
-                                                 self._column)
+                                                 self._trail.track_column(self._spacing, n))
         stamp, pose_then, points = self._scans[-1]
         pose_then = self._pose_at(stamp, pose_then)
         # The scan is up to a SICK period old: carry it into the current pose (guard and forces use it now).

@@ -67,3 +67,63 @@ def test_static_obstacles_never_push_the_leader_back_beyond_max_back():
     # People (moving points) keep their full push: the leader gives way to them.
     people = leader_repulsion(wall, pose, path_dir, params, np.ones(41, dtype=bool), max_back=0.0)
     assert people[0] < -0.5
+
+
+def drive(trail, points, step=0.02):
+    """Feed the trail the leader driving the polyline points (k,2), heading along each leg."""
+    for a, b in zip(points[:-1], points[1:]):
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        yaw = np.arctan2(*(b - a)[::-1])
+        for s in np.arange(0.0, np.hypot(*(b - a)), step):
+            trail.update(np.array([*(a + (b - a) * s / np.hypot(*(b - a))), yaw]))
+    return trail.update(np.array([*points[-1], yaw]))
+
+
+def test_the_column_lies_along_the_track_round_a_corner():
+    trail = TrailFrame(1.0, keep=4.0)
+    drive(trail, [(0.0, 0.0), (4.0, 0.0), (4.0, 1.0)])
+    column = trail.track_column(1.5, 3)
+    frame = trail.frame
+    world = np.array([[frame[0] + np.cos(frame[2]) * x - np.sin(frame[2]) * y,
+                       frame[1] + np.sin(frame[2]) * x + np.cos(frame[2]) * y] for x, y in column])
+    # 1.5 m back: 1.0 m down the north leg, 0.5 m along the east leg; 3.0 m back: 2.0 m along it.
+    assert world == pytest.approx(np.array([[4.0, 1.0], [3.5, 0.0], [2.0, 0.0]]), abs=0.03)
+    points, arc = trail.track(0.5)
+    assert arc[0] == 0.0 and np.all(np.diff(arc) == pytest.approx(0.5))
+    assert points[0] == pytest.approx([0.0, 0.0])
+
+
+def test_a_short_track_continues_the_column_straight_behind():
+    trail = TrailFrame(1.0, keep=4.0)
+    trail.update(np.array([0.0, 0.0, 0.5]))
+    assert trail.track_column(1.5, 3) == pytest.approx(np.array([[0.0, 0.0], [-1.5, 0.0], [-3.0, 0.0]]))
+
+
+def test_sight_is_blocked_only_by_points_near_the_segment():
+    from formation_control.core.spring_damper import sight_blocked, sights_blocked
+    wall = np.stack([np.full(21, 1.0), np.linspace(-1.0, 1.0, 21)], axis=1)  # x = 1, |y| <= 1
+    assert sight_blocked(wall, np.array([2.0, 0.0]), 0.3)
+    assert not sight_blocked(wall, np.array([0.5, 0.0]), 0.3)      # the wall is beyond the target
+    assert not sight_blocked(wall, np.array([2.0, 5.0]), 0.3)      # passes 0.56 m above the wall's end
+    assert list(sights_blocked(wall, np.array([[2.0, 0.0], [0.5, 0.0], [-2.0, 0.0]]), 0.3)) == [True, False, False]
+    assert not sight_blocked(np.zeros((0, 2)), np.array([2.0, 0.0]), 0.3)
+
+
+def test_a_follower_cut_off_from_its_slot_goes_to_the_track_point_in_sight():
+    from formation_control.core.spring_damper import track_target
+    # The leader went north through a door at x 0.3..1.7 in a wall y = 1 (a wall from -3 to 0.3 and 1.7 to 3).
+    wall = np.concatenate([np.stack([np.linspace(-3.0, 0.3, 34), np.ones(34)], axis=1),
+                           np.stack([np.linspace(1.7, 3.0, 14), np.ones(14)], axis=1)])
+    trail = TrailFrame(1.0, keep=6.0)
+    drive(trail, [(1.0, -1.0), (1.0, 3.0)])
+    frame, track = trail.frame, trail.track(0.1)
+    pose = np.array([-1.0, 0.0, 0.0])                       # south of the wall, west of the door
+    rel = wall - pose[:2]                                   # robot frame (yaw 0)
+    slot = trail.track_column(1.5, 3)[1]                    # 1.5 m back on the track: (1.0, 1.5), beyond the wall
+    target = track_target(pose, frame, slot, track, rel, 0.3)
+    c, s = np.cos(frame[2]), np.sin(frame[2])
+    world = frame[:2] + np.array([c * target[0] - s * target[1], s * target[0] + c * target[1]])
+    assert abs(world[0] - 1.0) < 0.05 and world[1] <= 1.0 + 1e-9  # on the track, not beyond the door, in sight
+    # A slot in sight is kept.
+    assert track_target(np.array([1.0, 0.5, np.pi / 2]), frame, slot, track, np.zeros((0, 2)), 0.3) == \
+        pytest.approx(slot)

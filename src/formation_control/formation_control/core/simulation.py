@@ -14,12 +14,12 @@ from typing import Callable
 import numpy as np
 
 from formation_control.core import se2
-from formation_control.core.formation_frame import TrailFrame
+from formation_control.core.formation_frame import TRACK_MARGIN, TrailFrame
 from formation_control.core.formation_model import unicycle_increment
 from formation_control.core.leader_strategy import LeaderParams, leader_step
 from formation_control.core.safety import GuardParams, disc_outline, guard_command
 from formation_control.core.spring_damper import (Formation, SpringDamperParams, admissible_shape_error,
-                                                  column_offsets, follower_step, moving_points,
+                                                  follower_step, moving_points,
                                                   robot_velocity, saturate_command,
                                                   shape_error)
 
@@ -80,12 +80,12 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
     out_t, out_p, out_c, out_e, out_cl, out_rd = [], [], [], [], [], []
     clamped = stops = 0
     reached = False
-    column = column_offsets(n, float(np.min(formation.d0)) if formation.d0.size else 1.0)
+    spacing = float(np.min(formation.d0)) if formation.d0.size else 1.0
     blends = np.ones(n)
     virtual = np.zeros((n, 2))
     out_b = []
     history: list = []
-    trail = TrailFrame(frame_chord)
+    trail = TrailFrame(frame_chord, keep=(n - 1) * spacing + TRACK_MARGIN)
     frame = trail.update(poses[0])
     for k in range(steps):
         t = k * dt
@@ -93,6 +93,7 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
         previous_frame, frame = frame, trail.update(poses[0])
         frame_omega = float(se2.wrap_angle(frame[2] - previous_frame[2])) / dt
         rel = se2.relative(frame, poses)[:, :2]
+        column = trail.track_column(spacing, n)  # the column lies along the leader's track
         err = admissible_shape_error(rel, formation, column)
         velocities = np.stack([robot_velocity(poses[i], cmds[i]) for i in range(n)])
         new = np.zeros((n, 2))
@@ -125,7 +126,7 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
             scan = scans[i]
             v, w, c, virtual[i], blends[i] = follower_step(i, poses, velocities, frame_omega, formation,
                                                            column, scan, cmds[i], virtual[i], blends[i],
-                                                           dt, params, moving[i], frame)
+                                                           dt, params, moving[i], frame, trail.track())
             clamped += c
             v, w, state, _ = guard_command(v, w, guard_points(i), guard)
             stops += int(state == 2)

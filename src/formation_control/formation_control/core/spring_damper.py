@@ -43,7 +43,8 @@ import numpy as np
 from formation_control.core import se2
 
 EPS_DISTANCE = 1e-6  # below this a link or clearance is treated as zero [m]
-PATH_RAMP = 0.15     # lateral band over which an obstacle point's weight goes from in-path to side [m]
+PATH_RAMP = 0.15
+SIGHT_RADIUS_FRACTION = 0.75  # a wall nearer the line to the shape slot than this x radius blocks it [1]     # lateral band over which an obstacle point's weight goes from in-path to side [m]
 
 
 @dataclass(frozen=True)
@@ -536,6 +537,48 @@ def free_half_width(points_leader: np.ndarray, follower_xy: np.ndarray, side: fl
     return float(np.min(side * pts[sel, 1]))
 
 
+def sights_blocked(points: np.ndarray, targets: np.ndarray, radius: float) -> np.ndarray:
+    """Return (m,) True where an obstacle point (k,2) lies within radius of the segment from the origin to
+    targets (m,2), all in the robot frame. Only the stretch between robot and target counts."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    targets = np.asarray(targets, dtype=float).reshape(-1, 2)
+    if points.shape[0] == 0:
+        return np.zeros(targets.shape[0], dtype=bool)
+    length2 = np.maximum(np.sum(targets ** 2, axis=1), EPS_DISTANCE)  # (m,)
+    t = (targets @ points.T) / length2[:, None]                        # (m, k) position along each segment
+    d2 = np.sum(points ** 2, axis=1)[None, :] - t ** 2 * length2[:, None]  # squared distance to the line
+    near = (t > 0.0) & (t < 1.0) & (d2 < radius ** 2)
+    return np.any(near, axis=1) & (length2 > EPS_DISTANCE)
+
+
+def sight_blocked(points: np.ndarray, target: np.ndarray, radius: float) -> bool:
+    """Return True if an obstacle point (k,2) lies within radius of the segment from the origin to target (2,)."""
+    return bool(sights_blocked(points, np.asarray(target, dtype=float)[None, :], radius)[0])
+
+
+def track_target(pose: np.ndarray, frame: np.ndarray, slot: np.ndarray, track: tuple[np.ndarray, np.ndarray],
+                 scan_points: np.ndarray, radius: float) -> np.ndarray:
+    """Return the slot (2,, frame) a follower drives at when its own slot may be out of sight: a track point.
+
+    The leader's track (points (m,2) in the frame, arc lengths (m,)) is where
+    the leader drove, so it is passable. If the slot is in sight (no scan point
+    (k,2), robot frame, within radius of the line to it) it is kept; else the
+    first track point in sight at or behind the slot's arc position (scanning
+    towards the tail), e.g. the middle of the door the leader went through;
+    the slot itself if none is.
+    """
+    points, arc = track
+    if points.shape[0] == 0:
+        return slot
+    to_robot = se2.relative(pose, se2.compose(frame, np.c_[points, np.zeros(len(points))]))[:, :2]
+    here = se2.relative(pose, se2.compose(frame, np.array([*slot, 0.0])))[:2]
+    if not sight_blocked(scan_points, here, radius):
+        return slot
+    start = int(np.argmin(np.hypot(*(points - slot).T)))  # the slot's place on the track
+    clear = np.flatnonzero(~sights_blocked(scan_points, to_robot[start:], radius))
+    return points[start + clear[0]] if clear.size else slot
+
+
 def shape_blend(free_width: float, lateral_offset: float, previous: float, dt: float,
                 params: SpringDamperParams) -> float:
     """Return the shape blend in [0,1] so the slot keeps width_margin from side obstacles, rate-limited.
@@ -568,7 +611,8 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
                   base: Formation, column: np.ndarray, scan_points: np.ndarray, previous: np.ndarray,
                   virtual_velocity: np.ndarray, previous_blend: float, dt: float,
                   params: SpringDamperParams, moving: np.ndarray | None = None,
-                  frame: np.ndarray | None = None) -> tuple[float, float, bool, np.ndarray, float]:
+                  frame: np.ndarray | None = None, track: tuple[np.ndarray, np.ndarray] | None = None
+                  ) -> tuple[float, float, bool, np.ndarray, float]:
     """Return (v, omega, clamped, u, blend): one follower's decision (paper Algorithm 2, decideFollowerStrategy).
 
     poses (n,3), velocities (n,2) in the map (row 0 leader); scan_points
@@ -577,7 +621,9 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
     follower's scan shows less free width than its slot needs, then the
     spring-damper force moves the virtual mass and becomes a saturated
     unicycle command. frame (3,): the formation frame (formation_frame.TrailFrame;
-    None: the leader's pose). The guard is applied by the caller.
+    None: the leader's pose); track: the leader's track in that frame (TrailFrame.track:
+    points (m,2), arc lengths (m,)), where a follower whose slot is out of sight goes instead
+    (track_target). The guard is applied by the caller.
     """
     frame = np.asarray(poses[0] if frame is None else frame, dtype=float)
     scan_points = np.asarray(scan_points, dtype=float).reshape(-1, 2)
@@ -591,8 +637,29 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
     pts_leader = se2.compose(rel, pts3)[:, :2]
     lateral = float(base.offsets[index, 1])
     width = free_half_width(pts_leader, rel[:2], 1.0 if lateral >= 0.0 else -1.0, params)
+    # A shape slot behind an obstacle (a wall between the follower and it: the leader has turned through
+    # a door) is not driven at: the follower keeps to the column, which lies along the leader's track.
+    slot_here = se2.relative(poses[index], se2.compose(frame, np.array([*base.offsets[index], 0.0])))[:2]
+    blocked = sight_blocked(scan_points, slot_here, params.robot_radius * SIGHT_RADIUS_FRACTION)
+    if blocked:
+        width = 0.0
     blend = shape_blend(width, lateral, previous_blend, dt, params)
     shape = morphed_formation(base, column, blend)
+    if blocked:
+        # Links to teammates beyond a wall would pull it into the wall (and slide it along the wrong side
+        # of it): a link whose line of sight the scan shows blocked does not act on this follower.
+        others = np.where(shape.links[:, 0] == index, shape.links[:, 1], shape.links[:, 0])
+        mine = np.any(shape.links == index, axis=1)
+        mates = se2.relative(poses[index], poses[others])[:, :2]
+        radius = params.robot_radius * SIGHT_RADIUS_FRACTION
+        cut = mine & np.array([sight_blocked(scan_points, m, radius) for m in mates], dtype=bool)
+        if np.any(cut):
+            keep = ~cut
+            shape = Formation(shape.offsets, shape.links[keep], shape.d0[keep], shape.theta0[keep])
+        if track is not None:
+            offsets = shape.offsets.copy()
+            offsets[index] = track_target(poses[index], frame, offsets[index], track, scan_points, radius)
+            shape = Formation(offsets, shape.links, shape.d0, shape.theta0)
     # The springs and dampers act on the virtual mass: its own velocity is u, not the measured one,
     # so the dampers damp u directly (no wind-up of a lateral u the unicycle cannot realise at once).
     velocities = np.array(velocities, dtype=float)

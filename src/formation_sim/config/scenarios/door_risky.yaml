@@ -23,27 +23,3 @@ local_planner:
     laser_range: 8.0           # SICK LMS-200 [m]
     laser_fov_deg: 180.0
     obstacle_risk: 0.25
-# formation_control: wall repulsion starts at influence_radius (0.6 m) of disc clearance; a 1.65 m
-# triangle in a 3 m corridor has 0.275 m, so the followers were pushed inwards while in their slots
-# and turned ~100 deg in place at the start. 0.27 m: no force in the slot; the guard still stops ahead.
-follower_robot1:
-  ros__parameters:
-    influence_radius: 0.27
-    k_repulsion: 1.0          # 0.4: with the short influence a follower drifted into the wall while the slots swung
-follower_robot2:
-  ros__parameters:
-    influence_radius: 0.27
-    k_repulsion: 1.0          # 0.4: with the short influence a follower drifted into the wall while the slots swung
-follower_robot3:
-  ros__parameters:
-    influence_radius: 0.27
-    k_repulsion: 1.0          # 0.4: with the short influence a follower drifted into the wall while the slots swung
-follower_robot4:
-  ros__parameters:
-    influence_radius: 0.27
-    k_repulsion: 1.0          # 0.4: with the short influence a follower drifted into the wall while the slots swung
-leader:
-  ros__parameters:
-    # 1.2 m put the carrot straight behind the leader when the local path turns back (Fig. 4 door
-    # behind the leader): its bearing flipped between +-pi and the leader turned left/right in turns.
-    lookahead: 2.0
