@@ -127,9 +127,11 @@ def leader_step(path: np.ndarray, pose: np.ndarray, shape_err: float, scan_point
     # Turning in place towards the carrot: no translation wanted.
     u_target = np.zeros(2) if (v_pp == 0.0 and omega_pp != 0.0) else v_pp * path_dir
     u = np.asarray(virtual_velocity, dtype=float)
-    # Static obstacles may slow the pursuit to 20 % at least (a door's jambs), never stop or reverse it.
-    rep_world = leader_repulsion(scan_points, pose, path_dir, sd_params, moving,
-                                 max_back=0.8 * params.b_track * float(np.hypot(*u_target)))
+    # Static obstacles only centre the leader on its path (a door's jambs), never slow, stop or reverse it:
+    # the local path keeps off them and the guard stops in front of them. Allowing them 80 % of the
+    # pursuit's pull (max_back) left the leader, slowed by a stretched formation, creeping at 0.02 m/s in
+    # front of the door, its virtual velocity pointing anywhere (door_opens, formation_sim).
+    rep_world = leader_repulsion(scan_points, pose, path_dir, sd_params, moving)
     force = params.b_track * (u_target - u) + rep_world
     carrot_heading = float(np.arctan2(to_carrot[1], to_carrot[0]))
     v, omega, clamped, u = force_to_unicycle(force, pose, u, previous, dt, sd_params, rest_heading=carrot_heading)
