@@ -30,6 +30,14 @@ test: build
 demo: build
 	$(ENV) tooling/run_demo.sh "$(SCENARIO)" "$(ROBOTS)"
 
+# Soak benchmark (issue 8, README "Soak run"): loop_250m driven round and round for SOAK_MINUTES of sim
+# time with SOAK_ROBOTS robots, every node's RSS sampled; not part of `make test` (~1.5-2 wall min per sim min).
+SOAK_MINUTES ?= 30
+SOAK_ROBOTS ?= 5
+.PHONY: soak
+soak: build
+	$(ENV) python tooling/soak.py --minutes "$(SOAK_MINUTES)" --robots "$(SOAK_ROBOTS)" --results-dir "$${RESULTS_DIR:-results/soak}"
+
 bench-deps: $(VENV_STAMP)
 	$(ENV) pip install --disable-pip-version-check -q -r tooling/requirements-bench.txt
 

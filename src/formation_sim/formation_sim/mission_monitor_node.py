@@ -5,6 +5,16 @@ controller may). It prints progress, ends the mission when the goal is reached,
 a collision happens or the time runs out, writes summary.json and figures, and
 exits 0 only for "goal reached with zero collisions" — so `make demo` and the
 launch file (on_exit: shutdown) use its exit code.
+
+Lap mode (`laps:=true`, soak runs: tooling/soak.py) is the one exception to "evaluation only": the
+global planner's goal is a fixed parameter, so to keep the formation driving round a loop for a
+given duration the monitor itself publishes the global path, one leg at a time: the straight line
+from one `lap_goals` point to the next (the corridor centre line between two corners of the loop).
+When the leader is within `lap_goal_tolerance` of the current leg's end (ground truth: a test
+harness decision, like "goal reached"), the next leg is published; a global path from anyone else
+(the global planner's first plan, its replans) is answered by publishing the current leg again.
+The mission then ends only at the time-out (outcome `duration_reached`) or, with
+stop_on_collision, at a collision. Off by default: the normal mission is unchanged.
 """
 from __future__ import annotations
 
@@ -19,11 +29,13 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from formation_msgs.msg import FormationState, MissionStatus
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
@@ -42,6 +54,24 @@ PENDING_STATES = 50           # states waiting for ground truth to cover their s
 ROBOT_RADIUS = 0.4            # sim collision disc [m] (min_clearance_m is disc to wall)
 SHORTCUT_JUMP = 10            # a target waypoint this many waypoints past the previous one is a shortcut [1]
 LOCAL_PATH_HISTORY = 400      # local paths kept for the figure
+LAP_PATH_SPACING = 0.25       # point spacing of a lap-mode leg path [m] (the local planner decimates to 0.5 m)
+
+
+def lap_goals_array(values) -> np.ndarray:
+    """Return flattened [x0, y0, x1, y1, ...] lap goals as (n, 2); ValueError unless n >= 2 and finite."""
+    goals = np.asarray(list(values), dtype=float)
+    if goals.size < 4 or goals.size % 2 or not np.all(np.isfinite(goals)):
+        raise ValueError(f'parameter lap_goals: need [x0, y0, x1, y1, ...] with >= 2 finite points, '
+                         f'got {goals.tolist()}')
+    return goals.reshape(-1, 2)
+
+
+def leg_path(start: np.ndarray, end: np.ndarray, spacing: float = LAP_PATH_SPACING) -> np.ndarray:
+    """Return the straight path (k, 2) from start to end [m], points about spacing apart, both ends included."""
+    start, end = np.asarray(start, dtype=float)[:2], np.asarray(end, dtype=float)[:2]
+    n = max(1, int(math.ceil(float(np.hypot(*(end - start))) / spacing)))
+    w = np.linspace(0.0, 1.0, n + 1)[:, None]
+    return start + w * (end - start)
 
 
 def _stamp_s(stamp) -> float:
@@ -70,6 +100,11 @@ class MissionMonitor(Node):
         self._declare('stop_on_collision', True, 'End the mission at the first collision (false: keep running, '
                       'collisions still counted; the fuzz test uses it)')
         self._declare('figures', True, 'Write PNG figures at the end')
+        self._declare('laps', False, 'Lap mode (soak runs): publish the global path leg by leg round lap_goals '
+                      'until the timeout (module docstring)')
+        self.declare_parameter('lap_goals', Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
+            description='lap mode: the loop as [x0, y0, x1, y1, ...] in map [m], driven in this order, repeatedly'))
+        self._declare('lap_goal_tolerance', 2.0, 'lap mode: leader distance to a leg end that starts the next leg [m]')
         p = self.get_parameter
         self.scenario = str(p('scenario').value)
         robots = int(p('robots').value)
@@ -114,6 +149,24 @@ class MissionMonitor(Node):
         self.outcome: str | None = None
         self.end_time = 0.0
         self.last_progress = -1e9
+        self.laps = bool(p('laps').value)
+        self.lap_goals = np.zeros((0, 2))
+        self.leg = 0                      # index of the current leg's end in lap_goals
+        self.legs_completed = 0
+        self.leg_times: list[float] = []  # sim time at which each leg end was reached [s]
+        self.leg_published = False
+        if self.laps:
+            try:
+                goals = p('lap_goals').value
+            except ParameterUninitializedException:
+                raise ValueError('parameter lap_goals: required with laps:=true (in the scenario file)') from None
+            self.lap_goals = lap_goals_array(goals or [])
+            self.lap_tolerance = float(p('lap_goal_tolerance').value)
+            if not self.lap_tolerance > 0.0:
+                raise ValueError(f'parameter lap_goal_tolerance: must be > 0, got {self.lap_tolerance}')
+            self.goal = self.lap_goals[0].copy()
+            self.leg_start = np.asarray(self.world.start[:2], dtype=float)
+            self.path_pub = self.create_publisher(Path, '/planning/global_path', LATCHED_QOS)
         for robot in self.robot_ids:
             self.create_subscription(Odometry, f'/{robot}/ground_truth',
                                      lambda msg, r=robot: self.on_ground_truth(r, msg), STATE_QOS)
@@ -258,10 +311,46 @@ class MissionMonitor(Node):
         self.current_waypoint = target
 
     def on_global_path(self, msg: Path) -> None:
-        """Keep the latest and every distinct global path."""
+        """Keep the latest and every distinct global path (lap mode: answer another's path with the leg)."""
         self.global_path = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses]).reshape(-1, 2)
         self.global_paths.append(self.global_path)
         self.target_waypoint = -1  # waypoint indices restart with a new plan
+        if self.laps and self.leg_published and (
+                len(self.global_path) == 0 or float(np.hypot(*(self.global_path[-1] - self.goal))) > 1e-3):
+            self.publish_leg()  # not our leg (the global planner's plan to its own goal): the leg again
+
+    def publish_leg(self) -> None:
+        """Lap mode: publish the current leg (leg_start -> goal) as the global path."""
+        msg = Path()
+        msg.header.frame_id = 'map'
+        msg.header.stamp = self.get_clock().now().to_msg()
+        for x, y in leg_path(self.leg_start, self.goal):
+            pose = PoseStamped()
+            pose.header = msg.header
+            pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+            pose.pose.orientation.w = 1.0
+            msg.poses.append(pose)
+        self.path_pub.publish(msg)
+        self.leg_published = True
+
+    def advance_lap(self, leader: np.ndarray, now: float) -> None:
+        """Lap mode: publish the first leg, and the next one once the leader is near the current leg's end."""
+        if not self.leg_published:
+            self.publish_leg()
+        if float(np.hypot(*(leader[:2] - self.goal))) > self.lap_tolerance:
+            return
+        self.legs_completed += 1
+        self.leg_times.append(now)
+        self.leg_start = self.goal.copy()
+        self.leg = (self.leg + 1) % len(self.lap_goals)
+        self.goal = self.lap_goals[self.leg].copy()
+        print(f'[mission] t={now:6.1f} s  leg {self.legs_completed} done (laps {self.laps_completed():.2f}), '
+              f'next goal ({self.goal[0]:.1f}, {self.goal[1]:.1f})', flush=True)
+        self.publish_leg()
+
+    def laps_completed(self) -> float:
+        """Return the laps driven so far (legs completed / legs per lap)."""
+        return self.legs_completed / len(self.lap_goals) if len(self.lap_goals) else 0.0
 
     def on_local_path(self, msg: Path) -> None:
         """Keep a bounded history of local paths."""
@@ -309,24 +398,28 @@ class MissionMonitor(Node):
         if self.outcome is not None or leader is None:
             return
         now = self.now_s()
+        if self.laps:
+            self.advance_lap(leader, now)
         distance = float(np.hypot(*(leader[:2] - self.goal)))
         if now - self.last_progress >= float(self.get_parameter('progress_period').value):
             self.last_progress = now
             wall = time.monotonic() - self.wall_start
             print(f'[mission] t={now:6.1f} s (wall {wall:5.0f} s)  distance_to_goal={distance:6.2f} m  '
                   f'waypoint={self.current_waypoint}  replans={self.replans}  collisions={self.collisions}  '
-                  f'states={self.states_received}', flush=True)
+                  f'states={self.states_received}' + (f'  laps={self.laps_completed():.2f}' if self.laps else ''),
+                  flush=True)
         wall_timeout = float(self.get_parameter('wall_timeout').value)
         if self.collisions > 0 and bool(self.get_parameter('stop_on_collision').value):
             self.outcome = 'collision'
-        elif distance <= float(self.get_parameter('goal_tolerance').value):
+        elif not self.laps and distance <= float(self.get_parameter('goal_tolerance').value):
             self.outcome = 'goal_reached'
         elif now >= self.timeout:
-            self.outcome = 'timeout'
+            self.outcome = 'duration_reached' if self.laps else 'timeout'
         elif wall_timeout > 0 and time.monotonic() - self.wall_start >= wall_timeout:
             self.outcome = 'wall_timeout'
         if self.outcome is not None:
             self.end_time = now
+            print(f'[mission] t={now:6.1f} s  mission over: {self.outcome}', flush=True)
 
     def door_distances(self) -> dict[str, float]:
         """Return, per door of the world, the leader's closest true approach to the door's centre [m]."""
@@ -387,6 +480,9 @@ class MissionMonitor(Node):
             'max_waypoint_jump': self.max_waypoint_jump, 'shortcut_points': self.shortcut_points,
             'door_distance_m': self.door_distances(), 'global_plans': len(self.global_paths),
             'last_mission_state': self.mission_state, 'last_mission_reason': self.mission_reason,
+            'laps': {'enabled': self.laps, 'goals': self.lap_goals.tolist(), 'legs_completed': self.legs_completed,
+                     'laps_completed': self.laps_completed(), 'leg_end_times_s': self.leg_times,
+                     'current_goal': self.goal.tolist() if self.laps else None},
         }
 
     def write_results(self) -> dict:
@@ -414,7 +510,8 @@ def main(args: list[str] | None = None) -> None:
             rclpy.spin_once(node, timeout_sec=0.1)
         summary = node.write_results()
         print('[mission] summary: ' + json.dumps(summary), flush=True)
-        code = 0 if summary['goal_reached'] and summary['collisions'] == 0 else 1
+        done = summary['goal_reached'] or (node.laps and summary['outcome'] == 'duration_reached')
+        code = 0 if done and summary['collisions'] == 0 else 1
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is not None:
             node.outcome = node.outcome or 'interrupted'

@@ -23,6 +23,7 @@ launch:
 - arg: {name: observations_topic, default: observations, description: "observers' output topic under /robotK (fault tests put a lossy relay between it and /robotK/observations)"}
 - arg: {name: wall_timeout, default: '0.0', description: 'mission wall-time limit [s]; 0 = none'}
 - arg: {name: stop_on_collision, default: 'true', description: 'end the mission at the first collision (false: keep running, e.g. under the fuzzer; the collisions still count)'}
+- arg: {name: laps, default: 'false', description: "lap mode (soak runs, tooling/soak.py): the monitor drives the scenario's lap_goals round and round (leg by leg global paths) until the timeout"}
 # scenario -> world (a scenario not listed here is a world name itself)
 - let:
     name: world
@@ -185,4 +186,5 @@ launch:
     - {name: timeout_override, value: $(var timeout)}
     - {name: wall_timeout, value: $(var wall_timeout)}
     - {name: stop_on_collision, value: $(var stop_on_collision)}
+    - {name: laps, value: $(var laps)}
     - {name: use_sim_time, value: true}

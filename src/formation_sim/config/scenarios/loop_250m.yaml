@@ -10,6 +10,12 @@ mission_monitor:
     scenario: loop_250m
     world: loop_250m
     timeout: 900.0             # [s, sim]
+    # Soak / lap mode only (launch arg laps:=true, `make soak`): the loop's corridor corners, driven
+    # anticlockwise from the start (5, 0) east through the hall side, north, west, south, again and
+    # again until the timeout; the monitor publishes each leg as the straight centre line between two
+    # corners (mission_monitor_node docstring). Ignored without laps:=true.
+    lap_goals: [80.0, 0.0, 80.0, 45.0, 0.0, 45.0, 0.0, 0.0]   # four corners, x0, y0, x1, y1, ... [m]
+    lap_goal_tolerance: 2.0    # leader within this of a corner: the next leg [m]
 local_planner:
   ros__parameters:
     # Physical values (formation_planning README "Local path"): the FOV model has occlusion (a cell is
