@@ -29,6 +29,7 @@ from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGN
                                           declare_controller_params, diagnostic_array, run,
                                           stamp_seconds, twist)
 
+SIGHT_MEMORY = 2.0  # scans of the last this many seconds feed the follower's sight tests [s]
 TEAMMATE_LOOKAHEAD = 0.6  # the guard also sees each teammate where its velocity takes it in this time [s]
 POSE_HISTORY = 100  # own poses of recent states, to pose a scan at its stamp [1]
 SCAN_HISTORY = 20  # scans kept for moving-obstacle differencing [1]
@@ -218,9 +219,11 @@ class FollowerNode(Node):
                                      np.hypot(points[:, 0], points[:, 1]))
         # The column a narrow passage blends towards lies along the leader's track (formation_frame).
         column = self._trail.track_column(self._spacing, n)
+        sight = self._recent_points(state.poses[index], now_stamp=stamp)
         v, w, clamped, self._u, self._blend = follower_step(
             index, state.poses, self._velocities, self._frame_omega, self._shape, column, points,
-            self._cmd, self._u, self._blend, self._dt, self._params, moving, self._frame, self._trail.track())
+            self._cmd, self._u, self._blend, self._dt, self._params, moving, self._frame, self._trail.track(),
+            np.concatenate([points, sight]))
         v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard)
         # Last line of defence: whatever the controller returned, never publish beyond the limits.
         v_safe = float(np.clip(v, -self._params.v_reverse_max, self._params.v_max))
@@ -235,6 +238,19 @@ class FollowerNode(Node):
         self._was_stopped = False
         self._stop_reason = ''
         self._cmd_pub.publish(twist(v, w))
+
+    def _recent_points(self, pose_now: np.ndarray, now_stamp: float) -> np.ndarray:
+        """Return the points of the scans of the last SIGHT_MEMORY s (but the newest) in the current frame.
+
+        The SICK sees the front half only: a follower that has turned away from a wall must still know
+        the wall lies between it and a slot (the sight tests of follower_step)."""
+        out = [np.zeros((0, 2))]
+        for stamp, pose_then, pts in list(self._scans)[:-1]:
+            if now_stamp - stamp <= SIGHT_MEMORY:
+                pose_then = self._pose_at(stamp, pose_then)
+                if pose_then is not None:
+                    out.append(carry_points(pts[::2], pose_then, pose_now))
+        return np.concatenate(out)
 
     def _without_teammates(self, points: np.ndarray, poses: np.ndarray, index: int) -> np.ndarray:
         """Drop scan points on teammates' footprints (they repel through the state, not twice)."""

@@ -611,8 +611,8 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
                   base: Formation, column: np.ndarray, scan_points: np.ndarray, previous: np.ndarray,
                   virtual_velocity: np.ndarray, previous_blend: float, dt: float,
                   params: SpringDamperParams, moving: np.ndarray | None = None,
-                  frame: np.ndarray | None = None, track: tuple[np.ndarray, np.ndarray] | None = None
-                  ) -> tuple[float, float, bool, np.ndarray, float]:
+                  frame: np.ndarray | None = None, track: tuple[np.ndarray, np.ndarray] | None = None,
+                  sight_points: np.ndarray | None = None) -> tuple[float, float, bool, np.ndarray, float]:
     """Return (v, omega, clamped, u, blend): one follower's decision (paper Algorithm 2, decideFollowerStrategy).
 
     poses (n,3), velocities (n,2) in the map (row 0 leader); scan_points
@@ -623,7 +623,10 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
     unicycle command. frame (3,): the formation frame (formation_frame.TrailFrame;
     None: the leader's pose); track: the leader's track in that frame (TrailFrame.track:
     points (m,2), arc lengths (m,)), where a follower whose slot is out of sight goes instead
-    (track_target). The guard is applied by the caller.
+    (track_target). sight_points (k,2, follower frame): what the sight tests see, e.g. the
+    last seconds of scans carried into the current pose (a SICK sees only its front half, and a
+    wall beside or behind the follower must still block the line to a slot); None: scan_points.
+    The guard is applied by the caller.
     """
     frame = np.asarray(poses[0] if frame is None else frame, dtype=float)
     scan_points = np.asarray(scan_points, dtype=float).reshape(-1, 2)
@@ -640,7 +643,9 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
     # A shape slot behind an obstacle (a wall between the follower and it: the leader has turned through
     # a door) is not driven at: the follower keeps to the column, which lies along the leader's track.
     slot_here = se2.relative(poses[index], se2.compose(frame, np.array([*base.offsets[index], 0.0])))[:2]
-    blocked = sight_blocked(scan_points, slot_here, params.robot_radius * SIGHT_RADIUS_FRACTION)
+    seen = scan_points if sight_points is None else np.asarray(sight_points, dtype=float).reshape(-1, 2)
+    seen = seen[np.all(np.isfinite(seen), axis=1)]
+    blocked = sight_blocked(seen, slot_here, params.robot_radius * SIGHT_RADIUS_FRACTION)
     if blocked:
         width = 0.0
     blend = shape_blend(width, lateral, previous_blend, dt, params)
@@ -652,13 +657,13 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
         mine = np.any(shape.links == index, axis=1)
         mates = se2.relative(poses[index], poses[others])[:, :2]
         radius = params.robot_radius * SIGHT_RADIUS_FRACTION
-        cut = mine & np.array([sight_blocked(scan_points, m, radius) for m in mates], dtype=bool)
+        cut = mine & sights_blocked(seen, mates, radius)
         if np.any(cut):
             keep = ~cut
             shape = Formation(shape.offsets, shape.links[keep], shape.d0[keep], shape.theta0[keep])
         if track is not None:
             offsets = shape.offsets.copy()
-            offsets[index] = track_target(poses[index], frame, offsets[index], track, scan_points, radius)
+            offsets[index] = track_target(poses[index], frame, offsets[index], track, seen, radius)
             shape = Formation(offsets, shape.links, shape.d0, shape.theta0)
     # The springs and dampers act on the virtual mass: its own velocity is u, not the measured one,
     # so the dampers damp u directly (no wind-up of a lateral u the unicycle cannot realise at once).
