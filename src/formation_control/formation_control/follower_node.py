@@ -19,14 +19,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
-from formation_control.core.formation_frame import COLUMN_FOLLOWERS, TRACK_MARGIN, TrailFrame
 from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command, scan_geometry_ok,
                                            scan_to_points, teammate_sigma)
 from formation_control.core.spring_damper import Formation, MovingMemory, cap_norm, follower_step, moving_points
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, SCAN_QOS,
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
-                                          declare_controller_params, diagnostic_array, run,
+                                          declare_controller_params, declare_formation_frame, diagnostic_array, run,
                                           stamp_seconds, twist)
 
 SIGHT_MEMORY = 2.0  # scans of the last this many seconds feed the follower's sight tests [s]
@@ -63,12 +62,7 @@ class FollowerNode(Node):
             if not (np.isfinite(value) and value > 0.0):
                 raise ConfigError(f'parameter {name} must be > 0, got {value}')
         self._params, self._guard = declare_controller_params(self)
-        chord = float(declare(self, 'frame_chord', 1.0,
-                              'the formation frame heading is the chord over this much leader track [m] (> 0.2)'))
-        try:
-            self._trail = TrailFrame(chord, keep=COLUMN_FOLLOWERS * self._spacing + TRACK_MARGIN)
-        except ValueError as exc:
-            raise ConfigError(f'parameter frame_chord: {exc}') from None
+        self._trail = declare_formation_frame(self, self._spacing)
         self._frame = None            # formation frame (3,) of the last state (formation_frame)
         self._frame_omega = 0.0       # its turn rate [rad/s]
         self._memory = MovingMemory(self._params.moving_memory, self._params.moving_memory_radius)
@@ -120,23 +114,25 @@ class FollowerNode(Node):
                                    throttle_duration_sec=WARN_THROTTLE)
             return
         stamp = stamp_seconds(msg.header.stamp)
-        if self._state is not None and self._state.robot_ids == checked.robot_ids:
+        same_formation = self._state is not None and self._state.robot_ids == checked.robot_ids
+        if not same_formation:
+            self._trail.reset(checked.poses[0])
+        previous_frame = self._trail.frame
+        # The slots are in the formation frame: the leader's position, heading along its track.
+        self._frame = self._trail.update(checked.poses[0])
+        if same_formation:
             dt = stamp - self._state_stamp
             if 1e-3 < dt < self._stale_timeout:
                 vel = (checked.poses[:, :2] - self._state.poses[:, :2]) / dt
                 # A relocalisation jump is not a velocity: bound what the dampers may see.
                 vel = cap_norm(vel, MAX_ESTIMATED_SPEED)
-                frame = self._trail.frame
-                omega = float(se2.wrap_angle(self._trail.update(checked.poses[0])[2] - frame[2])) / dt
+                omega = float(se2.wrap_angle(self._frame[2] - previous_frame[2])) / dt
                 prev = self._velocities if self._velocities is not None else vel
                 self._velocities = VELOCITY_FILTER * vel + (1.0 - VELOCITY_FILTER) * prev
                 self._frame_omega = VELOCITY_FILTER * omega + (1.0 - VELOCITY_FILTER) * self._frame_omega
         else:
             self._velocities = np.zeros((len(checked.robot_ids), 2))
             self._frame_omega = 0.0
-            self._trail.reset(checked.poses[0])
-        # The slots are in the formation frame: the leader's position, heading along its track.
-        self._frame = self._trail.update(checked.poses[0])
         self._state = checked
         self._state_stamp = stamp
         self._state_rx = self._now()

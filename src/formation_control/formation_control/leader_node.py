@@ -22,7 +22,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
-from formation_control.core.formation_frame import COLUMN_FOLLOWERS, TRACK_MARGIN, TrailFrame
 from formation_control.core.leader_strategy import LeaderParams, carrot_point, leader_step
 from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command, scan_geometry_ok,
                                            scan_to_points, teammate_sigma)
@@ -30,7 +29,7 @@ from formation_control.core.spring_damper import Formation, MovingMemory, admiss
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, PLAN_QOS, SCAN_QOS,
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
-                                          declare_controller_params, diagnostic_array, run,
+                                          declare_controller_params, declare_formation_frame, diagnostic_array, run,
                                           stamp_seconds, twist)
 
 POSE_HISTORY = 100  # own poses of recent states, to pose a scan at its stamp [1]
@@ -87,13 +86,7 @@ class LeaderNode(Node):
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
         self._params, self._guard = declare_controller_params(self)
-        chord = float(declare(self, 'frame_chord', 1.0,
-                              'the formation frame heading is the chord over this much leader track [m] (> 0.2); '
-                              'the same value as the followers\''))
-        try:
-            self._trail = TrailFrame(chord, keep=COLUMN_FOLLOWERS * self._spacing + TRACK_MARGIN)
-        except ValueError as exc:
-            raise ConfigError(f'parameter frame_chord: {exc}') from None
+        self._trail = declare_formation_frame(self, self._spacing)
         self._frame = None  # formation frame (3,) of the last state: the followers' slots are in it
         self._memory = MovingMemory(self._params.moving_memory, self._params.moving_memory_radius)
         self._dt = 1.0 / self._rate

@@ -11,6 +11,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
+from formation_control.core.formation_frame import COLUMN_FOLLOWERS, TRACK_MARGIN, TrailFrame
 from formation_control.core.safety import GuardParams
 from formation_control.node_runtime import ConfigError, run_node as run  # noqa: F401 - re-exported
 from formation_control.core.spring_damper import SpringDamperParams
@@ -115,3 +116,18 @@ def stamp_seconds(stamp: Any) -> float:
 def finite_xy(points: np.ndarray) -> np.ndarray:
     """Return the finite rows of (k,2)."""
     return points[np.all(np.isfinite(points), axis=1)]
+
+
+# The formation frame's parameter, shared by the leader and every follower: name -> (default, description).
+FRAME_PARAMS = {'frame_chord': (1.0, 'the formation frame heading is the chord over this much leader track [m] '
+                                     '(> 0.2); the same value on the leader and every follower')}
+
+
+def declare_formation_frame(node: Node, spacing: float) -> TrailFrame:
+    """Declare frame_chord and return the formation frame keeper (formation_frame) of leader and followers alike."""
+    default, description = FRAME_PARAMS['frame_chord']
+    chord = float(declare(node, 'frame_chord', default, description))
+    try:
+        return TrailFrame(chord, keep=COLUMN_FOLLOWERS * spacing + TRACK_MARGIN)
+    except ValueError as exc:
+        raise ConfigError(f'parameter frame_chord: {exc}') from None

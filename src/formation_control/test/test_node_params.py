@@ -10,10 +10,10 @@ import sys
 import pytest
 import yaml
 
-from formation_control.ros_common import GUARD_PARAMS, SPRING_DAMPER_PARAMS
+from formation_control.ros_common import FRAME_PARAMS, GUARD_PARAMS, SPRING_DAMPER_PARAMS
 
 PKG = pathlib.Path(__file__).resolve().parents[1]
-SHARED = {**SPRING_DAMPER_PARAMS, **GUARD_PARAMS}
+SHARED = {**SPRING_DAMPER_PARAMS, **GUARD_PARAMS, **FRAME_PARAMS}
 DECLARE = re.compile(r"declare\(self, '(\w+)', ([^,]+),")
 
 

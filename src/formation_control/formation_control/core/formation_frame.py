@@ -115,9 +115,7 @@ class TrailFrame:
         length = self._length + float(np.hypot(*(self._frame[:2] - self._track[-1])))
         arc = np.arange(0.0, length + 1e-9, step)
         world, _ = self._points_back(self._frame[:2], arc)
-        c, s = np.cos(self._frame[2]), np.sin(self._frame[2])
-        rel = world - self._frame[:2]
-        return np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1), arc
+        return self._in_frame(world), arc
 
     def track_column(self, spacing: float, n_robots: int) -> np.ndarray:
         """Return column slots (n, 2) in the formation frame: robot j at j·spacing back along the track.
@@ -132,7 +130,10 @@ class TrailFrame:
         d = spacing * np.arange(n_robots, dtype=float)
         world, missing = self._points_back(frame[:2], d)
         heading = np.array([np.cos(frame[2]), np.sin(frame[2])])
-        world = world - missing[:, None] * heading[None, :]
-        c, s = heading
-        rel = world - frame[:2]
+        return self._in_frame(world - missing[:, None] * heading[None, :])
+
+    def _in_frame(self, world: np.ndarray) -> np.ndarray:
+        """Return map points (k, 2) in the formation frame."""
+        c, s = np.cos(self._frame[2]), np.sin(self._frame[2])
+        rel = world - self._frame[:2]
         return np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1)

@@ -144,11 +144,11 @@ def leader_repulsion(scan_points: np.ndarray, pose: np.ndarray, path_dir: np.nda
     """Return the leader's obstacle repulsion (2,) in the map: static obstacles push it back by max_back [N] at most.
 
     Moving points (people) repel fully: the leader gives way to them like
-    the followers (paper 4.3). Static points centre it, and their push
-    against the path direction path_dir (2,, unit, map) is limited to
-    max_back, less than the pursuit's pull: they slow the leader, never
-    stop it. The local path already keeps its inflation from the obstacles
-    and the guard stops the leader in front of what it would hit; a full static push made
+    the followers (paper 4.3). Static points centre it; their push against
+    the path direction path_dir (2,, unit, map) is limited to max_back (0,
+    as leader_step uses it: they never slow it). The local path already
+    keeps its inflation from the obstacles and the guard stops the leader
+    in front of what it would hit; a full static push made
     the leader stand in front of the door it was meant to pass (door_opens:
     the door jambs' repulsion, capped at 3 N, against a 0.2 N pull of the
     slowed pursuit: the virtual velocity pointed behind the robot).

@@ -43,8 +43,8 @@ import numpy as np
 from formation_control.core import se2
 
 EPS_DISTANCE = 1e-6  # below this a link or clearance is treated as zero [m]
-PATH_RAMP = 0.15
-SIGHT_RADIUS_FRACTION = 0.75  # a wall nearer the line to the shape slot than this x radius blocks it [1]     # lateral band over which an obstacle point's weight goes from in-path to side [m]
+PATH_RAMP = 0.15     # lateral band over which an obstacle point's weight goes from in-path to side [m]
+SIGHT_RADIUS_FRACTION = 0.75  # a wall nearer the line to the shape slot than this x radius blocks it [1]
 
 
 @dataclass(frozen=True)
@@ -567,7 +567,7 @@ def track_target(pose: np.ndarray, frame: np.ndarray, slot: np.ndarray, track: t
     towards the tail), e.g. the middle of the door the leader went through;
     the slot itself if none is.
     """
-    points, arc = track
+    points, _ = track
     if points.shape[0] == 0:
         return slot
     to_robot = se2.relative(pose, se2.compose(frame, np.c_[points, np.zeros(len(points))]))[:, :2]
@@ -645,7 +645,8 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
     slot_here = se2.relative(poses[index], se2.compose(frame, np.array([*base.offsets[index], 0.0])))[:2]
     seen = scan_points if sight_points is None else np.asarray(sight_points, dtype=float).reshape(-1, 2)
     seen = seen[np.all(np.isfinite(seen), axis=1)]
-    blocked = sight_blocked(seen, slot_here, params.robot_radius * SIGHT_RADIUS_FRACTION)
+    radius = params.robot_radius * SIGHT_RADIUS_FRACTION
+    blocked = sight_blocked(seen, slot_here, radius)
     if blocked:
         width = 0.0
     blend = shape_blend(width, lateral, previous_blend, dt, params)
@@ -656,11 +657,9 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
         others = np.where(shape.links[:, 0] == index, shape.links[:, 1], shape.links[:, 0])
         mine = np.any(shape.links == index, axis=1)
         mates = se2.relative(poses[index], poses[others])[:, :2]
-        radius = params.robot_radius * SIGHT_RADIUS_FRACTION
-        cut = mine & sights_blocked(seen, mates, radius)
-        if np.any(cut):
-            keep = ~cut
-            shape = Formation(shape.offsets, shape.links[keep], shape.d0[keep], shape.theta0[keep])
+        acting = ~(mine & sights_blocked(seen, mates, radius))
+        if not np.all(acting):
+            shape = Formation(shape.offsets, shape.links[acting], shape.d0[acting], shape.theta0[acting])
         if track is not None:
             offsets = shape.offsets.copy()
             offsets[index] = track_target(poses[index], frame, offsets[index], track, seen, radius)
