@@ -4,7 +4,7 @@ KNOWN FAILURE: with this session's final code it reached its goal in 1 of 2 runs
 time, 476 s wall, 0 collisions, replanned 3.9 m before the closed door); in the other the formation
 deadlocked after turning round in the 3 m corridor (the followers' slots are behind the reversed
 leader, each robot's guard stops it beside the other). Also ~8 min of wall time, too long for the
-20-minute `make test`. Run it by hand:  python -m pytest -q tests/mission_door_risky.py (helpers from mission_door_opens.py)
+20-minute `make test`. Run it by hand:  python -m pytest -q tests/mission_door_risky.py (helpers from mission_common.py)
 """
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import math
 
 import pytest
 
-from mission_door_opens import check_common, mission
+from mission_common import check_common, mission
 
 
 def test_door_risky_replans_via_the_corridor(spawn, tmp_path):

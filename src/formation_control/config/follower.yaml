@@ -43,3 +43,5 @@
     # Safety guard (own scan, applied last)
     d_slow: 0.5               # clearance ahead below which speed is scaled down [m]
     d_stop: 0.1               # clearance ahead below which translation stops [m]
+    brake_decel: 0.5          # guard: the base's braking deceleration [m/s^2] (sim max_linear_accel)
+    brake_latency: 0.1        # guard: command-to-braking delay [s] (one control period)

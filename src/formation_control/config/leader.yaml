@@ -44,3 +44,5 @@
     alpha_max: 1.75             # [rad/s^2]
     d_slow: 0.5                 # guard slow clearance [m]
     d_stop: 0.1                 # guard stop clearance [m]
+    brake_decel: 0.5          # guard: the base's braking deceleration [m/s^2] (sim max_linear_accel)
+    brake_latency: 0.1        # guard: command-to-braking delay [s] (one control period)

@@ -19,8 +19,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
-from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command, scan_geometry_ok,
-                                           scan_to_points, teammate_sigma)
+from formation_control.core.safety import (GuardState, carry_points, dead_reckon, disc_outline, guard_command,
+                                           scan_geometry_ok, scan_to_points, teammate_sigma)
 from formation_control.core.spring_damper import Formation, MovingMemory, cap_norm, follower_step, moving_points
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, SCAN_QOS,
@@ -202,12 +202,18 @@ class FollowerNode(Node):
         # The guard sees the scan (teammate returns dropped) plus the teammates' full discs from the state.
         # Each teammate also where it will be in TEAMMATE_LOOKAHEAD s (the guard of one robot alone, for a
         # static obstacle, let two followers driving at each other collide in formation_sim).
+        # All of it where the robots are now: the state is up to a SICK period old (dead_reckon).
+        age = now - self._state_stamp
+        own_now = dead_reckon(state.poses[index], self._cmd, age)
+        mate_velocities = np.delete(self._velocities, index, axis=0)
         others = np.delete(state.poses, index, axis=0)
+        others[:, :2] += max(age, 0.0) * mate_velocities
         ahead = others.copy()
-        ahead[:, :2] += TEAMMATE_LOOKAHEAD * np.delete(self._velocities, index, axis=0)
-        mates = se2.relative(state.poses[index], np.concatenate([others, ahead]))[:, :2]
+        ahead[:, :2] += TEAMMATE_LOOKAHEAD * mate_velocities
+        mates = se2.relative(own_now, np.concatenate([others, ahead]))[:, :2]
         mate_radius = self._params.robot_radius + np.tile(teammate_sigma(state.covariance, state.relative, index), 2)
-        guard_points = np.concatenate([points, disc_outline(mates, mate_radius)])
+        guard_points = np.concatenate([carry_points(points, state.poses[index], own_now),
+                                       disc_outline(mates, mate_radius)])
         moving = self._moving_mask(points, stamp, state.poses[index])
         pts3 = np.zeros((points.shape[0], 3))
         pts3[:, :2] = points

@@ -23,8 +23,8 @@ from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
 from formation_control.core.leader_strategy import LeaderParams, carrot_point, leader_step
-from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command, scan_geometry_ok,
-                                           scan_to_points, teammate_sigma)
+from formation_control.core.safety import (GuardState, carry_points, dead_reckon, disc_outline, guard_command,
+                                           scan_geometry_ok, scan_to_points, teammate_sigma)
 from formation_control.core.spring_damper import Formation, MovingMemory, admissible_shape_error, moving_points
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, PLAN_QOS, SCAN_QOS,
@@ -239,10 +239,12 @@ class LeaderNode(Node):
         pose_then = self._pose_at(stamp, pose_then)
         # The scan is up to a SICK period old: carry it into the current pose (guard and forces use it now).
         points = carry_points(points, pose_then, state.poses[0])
-        # The guard sees everything: the whole scan plus the followers' discs from the state.
-        mates = se2.relative(state.poses[0], state.poses[1:])[:, :2]
+        # The guard sees everything: the whole scan plus the followers' discs from the state, from where the
+        # leader is now (the state is up to a SICK period old: dead_reckon).
+        own_now = dead_reckon(state.poses[0], self._cmd, now - self._state_stamp)
+        mates = se2.relative(own_now, state.poses[1:])[:, :2]
         mate_radius = self._params.robot_radius + teammate_sigma(state.covariance, state.relative, 0)
-        guard_points = np.concatenate([points, disc_outline(mates, mate_radius)])
+        guard_points = np.concatenate([carry_points(points, state.poses[0], own_now), disc_outline(mates, mate_radius)])
         points = self._without_teammates(points, state.poses)
         moving = self._moving_mask(points, stamp, state.poses[0])
         pts3 = np.zeros((points.shape[0], 3))

@@ -67,6 +67,8 @@ SPRING_DAMPER_PARAMS: dict[str, tuple[float, str]] = {
 GUARD_PARAMS: dict[str, tuple[float, str]] = {
     'd_slow': (_GUARD.d_slow, 'guard: clearance ahead below which the speed is scaled down [m]'),
     'd_stop': (_GUARD.d_stop, 'guard: clearance ahead below which translation stops [m]'),
+    'brake_decel': (_GUARD.decel, 'guard: braking deceleration of the base [m/s^2] (speed capped to stop in time)'),
+    'brake_latency': (_GUARD.latency, 'guard: delay from command to braking [s]'),
 }
 
 
@@ -81,7 +83,8 @@ def declare_controller_params(node: Node) -> tuple[SpringDamperParams, GuardPara
                  'moving_influence', 'k_heading'):
         if values[name] <= 0.0:
             raise ConfigError(f'parameter {name} must be > 0, got {values[name]}')
-    guard = GuardParams(robot_radius=values['robot_radius'], d_slow=values['d_slow'], d_stop=values['d_stop'])
+    guard = GuardParams(robot_radius=values['robot_radius'], d_slow=values['d_slow'], d_stop=values['d_stop'],
+                        decel=values['brake_decel'], latency=values['brake_latency'])
     try:
         guard.validate()
     except ValueError as exc:

@@ -176,3 +176,42 @@ def test_teammate_sigma_follows_the_relative_position_covariance():
     var_x = 0.04 + 0.0009 - 2 * 0.0045
     assert s1[0] == pytest.approx(2 * (0.2 + 1.0 * 1e-3), rel=1e-3)
     assert s1[1] == pytest.approx(2 * (np.sqrt(max(var_x, 0.01 + 0.0009)) + 1.0 * 1e-3), rel=1e-3)
+
+
+def test_guard_caps_the_speed_so_the_base_can_stop_in_time():
+    """A wall 0.45 m ahead: the linear slow-down alone allows 0.65 x 0.875 = 0.57 m/s, more than a 0.5 m/s^2
+    base can stop from in 0.35 m; the braking cap allows 0.54 m/s. A decel-limited robot that follows the
+    guarded command from full speed stops short of the wall whenever it first sees it."""
+    wall = np.array([[G.robot_radius + 0.45, 0.0]])
+    v, _, state, _ = safety.guard_command(0.65, 0.0, wall, G)
+    cap = safety.braking_speed(0.45 - G.d_stop, G.decel, G.latency)
+    assert state == safety.GuardState.SLOW and v == pytest.approx(cap) and v < 0.65 * 0.875
+    assert v * G.latency + v ** 2 / (2 * G.decel) == pytest.approx(0.45 - G.d_stop)
+    assert safety.braking_speed(0.0, G.decel, G.latency) == 0.0
+    dt = 0.01
+    for start in (0.8, 1.0, 1.5, 3.0):                 # clearance at which the robot, at 0.7 m/s, first sees it
+        x, speed, command, t_cmd = 0.0, 0.7, 0.7, 0.0
+        lag = []                                        # commands reach the base one latency later
+        for k in range(int(10.0 / dt)):
+            t = k * dt
+            if t >= t_cmd:                               # 10 Hz controller asking for full speed, then the guard
+                command = safety.guard_command(0.7, 0.0, np.array([[G.robot_radius + start - x, 0.0]]), G)[0]
+                t_cmd += 0.1
+            lag.append(command)
+            applied = lag[-int(G.latency / dt) - 1] if len(lag) > G.latency / dt else 0.7
+            speed = float(np.clip(applied, speed - G.decel * dt, speed + G.decel * dt))
+            x += speed * dt
+        assert start - x > 0.0, (start, start - x)       # never touched (clearance to the disc boundary > 0)
+        assert start - x < G.d_slow                       # and it did come close: the guard is not a wall
+
+
+def test_dead_reckon_carries_the_state_pose_by_the_held_command():
+    pose = np.array([1.0, 2.0, np.pi / 2])
+    assert np.allclose(safety.dead_reckon(pose, np.array([0.5, 0.0]), 0.2), [1.0, 2.1, np.pi / 2])
+    assert np.allclose(safety.dead_reckon(pose, np.array([0.5, 0.3]), 0.0), pose)       # fresh state: unchanged
+    assert np.allclose(safety.dead_reckon(pose, np.array([0.5, 0.3]), -1.0), pose)      # stamp from the future
+    turn = safety.dead_reckon(np.zeros(3), np.array([0.0, 1.0]), 0.25)
+    assert np.allclose(turn, [0.0, 0.0, 0.25])
+    # a wall 0.5 m ahead of the 0.25 s old pose is 0.34 m ahead of the robot driving 0.65 m/s
+    now = safety.dead_reckon(np.zeros(3), np.array([0.65, 0.0]), 0.25)
+    assert np.allclose(safety.carry_points(np.array([[0.5, 0.0]]), np.zeros(3), now), [[0.5 - 0.1625, 0.0]])

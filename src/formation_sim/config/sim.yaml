@@ -11,6 +11,8 @@ sim:
     seed: 0
     lockstep: false            # wait after each scan cycle for every robot's cmd_vel
     lockstep_timeout: 1.0      # [wall s]
+    lockstep_control_period: 0.0   # with lockstep, hold at each multiple [s, sim] for every controller's
+                                   # cmd_vel; 0 = off (mission.launch.yaml: 0.1, the controllers' period)
     odom_period: 0.05          # odom + ground_truth period [s]
     hokuyo_on_leader: false    # paper: only the follower carries the Hokuyo
     systematic_laser_error: true   # per-scan range offset uniform in +-bias_max (the observer models it)

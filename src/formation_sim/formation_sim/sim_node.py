@@ -15,6 +15,12 @@ that answer each scan); a topic name = a formation_msgs/MissionStatus on that to
 the scan (the mission uses /planning/local_status, the end of the leader's per-scan pipeline: its
 nodes process on message arrival, so they run while /clock stands still; the controllers'
 sim-time timers then act on the fresh plan once time moves on).
+With ``lockstep_control_period`` > 0 (the controllers' period; the mission: 0.1 s) the sim also
+holds at every multiple of that period until each robot has sent a cmd_vel since the previous
+one, so a controller starved of CPU cannot leave its robot driving on a stale command while sim
+time runs on (the controllers publish one command per tick of their sim-time timer, and each
+period of sim time holds exactly one tick). A robot whose controller missed a wait (timeout:
+dead or restarting) is not waited for again until it sends a command.
 """
 from __future__ import annotations
 
@@ -89,6 +95,8 @@ class SimNode(Node):
         self._lockstep_timeout = p('lockstep_timeout', 1.0, 'longest lockstep wait [wall s]')
         barrier = p('lockstep_barrier', '', "lockstep waits for: '' every robot's cmd_vel, or a "
                     'formation_msgs/MissionStatus topic stamped at or after the scan')
+        self._control_period = p('lockstep_control_period', 0.0, 'with lockstep, also hold at every multiple of '
+                                 "this [s, sim] until each robot's controller has sent a cmd_vel; 0 = off")
         self._odom_period = p('odom_period', 0.05, 'period of odom and ground_truth [s] (sim time)')
         self._hokuyo_on_leader = p('hokuyo_on_leader', False, 'also give robot0 a Hokuyo (paper: followers only)')
         systematic = p('systematic_laser_error', True, 'add a per-scan range offset uniform in +-bias_max')
@@ -112,6 +120,10 @@ class SimNode(Node):
         for name, value in (('real_time_factor', self._rtf), ('step', self._step),
                             ('lockstep_timeout', self._lockstep_timeout), ('odom_period', self._odom_period)):
             self._check(math.isfinite(value) and value > 0.0, f'parameter {name} must be > 0, got {value}')
+        self._check(math.isfinite(self._control_period) and self._control_period >= 0.0,
+                    f'parameter lockstep_control_period must be >= 0, got {self._control_period}')
+        self._check(self._control_period == 0.0 or self._control_period >= self._step,
+                    f'parameter lockstep_control_period ({self._control_period}) must be 0 or >= step ({self._step})')
         self._check(spacing >= 0.0 and math.isfinite(spacing), f'parameter spacing must be >= 0, got {spacing}')
         for name, value in vars(limits).items():
             self._check(math.isfinite(value) and value > 0.0, f'robot limit {name} must be > 0, got {value}')
@@ -147,6 +159,14 @@ class SimNode(Node):
         self._cmd_count = [0] * count
         self._awaiting: set[int] = set()
         self._await_since = 0.0
+        # Control barrier: robots whose command for the current control period is still due.
+        self._awaiting_cmd: set[int] = set()
+        self._cmd_await_since = 0.0
+        self._cmd_since_hold = [False] * count
+        # Controllers not waited for until they send a command: not started yet, or missed a wait.
+        self._silent: set[int] = set(range(count))
+        self._control_tick = 0
+        self._control_timeouts = 0
         self._lockstep_waits = self._lockstep_timeouts = 0
         self._late_ticks = 0
         self._steps = 0
@@ -190,6 +210,11 @@ class SimNode(Node):
         self._cmd_count[index] += 1
         if not self._barrier_topic:
             self._awaiting.discard(index)
+        if index in self._awaiting_cmd:
+            self._awaiting_cmd.discard(index)    # answers the period the sim is holding at
+        else:
+            self._cmd_since_hold[index] = True   # sent within the running period: counts for its end
+        self._silent.discard(index)
         if result != 'ok':
             self.get_logger().warning(f'{robot.name}/cmd_vel {result} (v={msg.linear.x}, w={msg.angular.z})',
                                       throttle_duration_sec=2.0)
@@ -215,6 +240,16 @@ class SimNode(Node):
                 return
             self._lockstep_timeouts += 1
             self._awaiting.clear()
+        if self._lockstep and self._awaiting_cmd:
+            if now - self._cmd_await_since < self._lockstep_timeout:
+                self._reset_pacing(now)
+                return
+            self._control_timeouts += 1
+            self._silent |= self._awaiting_cmd
+            self.get_logger().warning(f'lockstep: no cmd_vel from {sorted(self._awaiting_cmd)} within '
+                                      f'{self._lockstep_timeout} s; not waiting for them until they send one',
+                                      throttle_duration_sec=5.0)
+            self._awaiting_cmd.clear()
         target = self._pace_sim0 + self._rtf * (now - self._pace_wall0)
         if target - self.sim.time > MAX_CATCHUP_STEPS * self._step:
             # Too far behind (slow machine or long callback): drop the lag rather than burst.
@@ -225,7 +260,7 @@ class SimNode(Node):
         while self.sim.time + self._step <= target + 1e-9 and steps < MAX_CATCHUP_STEPS:
             self._advance()
             steps += 1
-            if self._lockstep and self._awaiting:
+            if self._lockstep and (self._awaiting or self._awaiting_cmd):
                 break
 
     def _reset_pacing(self, now: float) -> None:
@@ -234,6 +269,8 @@ class SimNode(Node):
     def _advance(self) -> None:
         events = self.sim.step(self._step)
         self._steps += 1
+        if self._lockstep and self._control_period > 0.0:
+            self._hold_for_commands()
         for name in events.collisions:
             robot = next(r for r in self.sim.robots if r.name == name)
             self.get_logger().error(f'COLLISION: {name} at ({robot.pose[0]:.2f}, {robot.pose[1]:.2f}) '
@@ -243,6 +280,16 @@ class SimNode(Node):
         for door, is_open in events.doors_changed:
             self.get_logger().info(f'door {door} {"opened" if is_open else "closed"} at t={self.sim.time:.2f} s')
         self._publish_outputs()
+
+    def _hold_for_commands(self) -> None:
+        """At each new control period, wait for every robot that has not commanded since the last hold."""
+        tick = int(math.floor(self.sim.time / self._control_period + 1e-6))
+        if tick == self._control_tick:
+            return
+        self._control_tick = tick
+        self._awaiting_cmd = {i for i, sent in enumerate(self._cmd_since_hold) if not sent} - self._silent
+        self._cmd_since_hold = [False] * len(self._cmd_since_hold)
+        self._cmd_await_since = time.monotonic()
 
     # ------------------------------------------------------------------ publishing
     def _stamp(self):
@@ -337,7 +384,10 @@ class SimNode(Node):
             'achieved_real_time_factor': f'{self._achieved_rtf:.3f}', 'late_ticks': self._late_ticks,
             'lockstep': self._lockstep, 'lockstep_barrier': self._barrier_topic or 'cmd_vel',
             'lockstep_waits': self._lockstep_waits,
-            'lockstep_timeouts': self._lockstep_timeouts, 'collisions_total': self.sim.collisions,
+            'lockstep_timeouts': self._lockstep_timeouts, 'lockstep_control_period': self._control_period,
+            'control_timeouts': self._control_timeouts,
+            'control_silent': ','.join(self.sim.robots[i].name for i in sorted(self._silent)),
+            'collisions_total': self.sim.collisions,
             'scan_ms_median': f'{np.median(scan_ms):.3f}' if len(scan_ms) else 'nan',
             'scan_ms_p99': f'{np.percentile(scan_ms, 99):.3f}' if len(scan_ms) else 'nan',
         }

@@ -39,6 +39,7 @@ launch:
     - {name: real_time_factor, value: $(var real_time_factor)}
     - {name: lockstep, value: $(var lockstep)}
     - {name: lockstep_barrier, value: /planning/local_status}
+    - {name: lockstep_control_period, value: '0.1'}   # the controllers' period (formation_control rate 10 Hz)
     - {name: observations_topic, value: $(var observations_topic)}
     - {name: respawn, value: $(var respawn)}
     - {name: respawn_delay, value: $(var respawn_delay)}

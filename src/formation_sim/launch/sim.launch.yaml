@@ -8,6 +8,7 @@ launch:
 - arg: {name: real_time_factor, default: '1.0', description: sim seconds per wall second}
 - arg: {name: lockstep, default: 'false', description: sim waits after each scan for lockstep_barrier}
 - arg: {name: lockstep_barrier, default: '', description: "'' = every robot's cmd_vel; else a MissionStatus topic stamped >= the scan"}
+- arg: {name: lockstep_control_period, default: '0.0', description: "with lockstep, also hold at each multiple of this [s, sim] for every controller's cmd_vel; 0 = off"}
 - arg: {name: respawn, default: 'false', description: "restart a robot's observer (and, in the mission, md_ekf and the controllers) respawn_delay after it dies"}
 - arg: {name: respawn_delay, default: '5.0', description: '[s, wall]'}
 - arg: {name: observations_topic, default: observations, description: "where the observers publish (relative to /robotK); a test relay republishes to observations"}
@@ -25,6 +26,7 @@ launch:
     - {name: real_time_factor, value: $(var real_time_factor)}
     - {name: lockstep, value: $(var lockstep)}
     - {name: lockstep_barrier, value: $(var lockstep_barrier)}
+    - {name: lockstep_control_period, value: $(var lockstep_control_period)}
     - {name: spacing, value: $(var spacing)}
     - {name: use_sim_time, value: true}
 - node:

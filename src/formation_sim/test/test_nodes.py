@@ -254,3 +254,71 @@ def test_lockstep_barrier_waits_for_a_status_stamped_at_the_scan(monkeypatch):
         rclpy.shutdown()
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def test_lockstep_control_period_holds_sim_for_a_slow_controller(monkeypatch):
+    """lockstep_control_period: at every 0.1 s of sim time the sim waits for each robot's cmd_vel.
+
+    The probe answers every scan's barrier at once but sends robot0's command only 0.2 s (wall)
+    after each new control period: the sim then advances at most one period per answer
+    (<= 0.1 s of sim time per 0.2 s wall, well below the requested factor 10). Once the probe goes
+    quiet the sim waits one lockstep_timeout, marks robot0 silent and runs free again."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', DOMAIN)
+    import rclpy
+    from formation_msgs.msg import MissionStatus
+    from geometry_msgs.msg import Twist
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import LaserScan
+
+    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
+    proc = subprocess.Popen([sys.executable, '-m', 'formation_sim.sim_node', '--ros-args', '-p', 'robots:=1',
+                             '-p', 'world:=office_door_opens', '-p', 'real_time_factor:=10.0',
+                             '-p', 'lockstep:=true', '-p', 'lockstep_timeout:=0.5',
+                             '-p', 'lockstep_barrier:=/test/status', '-p', 'lockstep_control_period:=0.1'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    rclpy.init()
+    node = Node('control_barrier_probe')
+    try:
+        clock = [0.0]
+        status = node.create_publisher(MissionStatus, '/test/status', 10)
+
+        def answer_scan(scan):
+            msg = MissionStatus()
+            msg.header.stamp = scan.header.stamp
+            status.publish(msg)
+
+        node.create_subscription(LaserScan, '/robot0/scan', answer_scan, qos_profile_sensor_data)
+        node.create_subscription(Clock, '/clock', lambda m: clock.__setitem__(0, m.clock.sec + 1e-9 * m.clock.nanosec),
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        cmd = node.create_publisher(Twist, '/robot0/cmd_vel', 10)
+
+        def spin_for(seconds):
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < seconds:
+                rclpy.spin_once(node, timeout_sec=0.02)
+
+        t0 = time.monotonic()
+        while clock[0] < 1.0 and time.monotonic() - t0 < 15.0:
+            spin_for(0.05)
+        assert clock[0] >= 1.0, 'sim did not run before any command (robot0 not waited for yet)'
+        cmd.publish(Twist())                               # robot0 joins the control barrier
+        spin_for(0.3)
+        start, sent = clock[0], 0
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 3.0:
+            spin_for(0.2)
+            cmd.publish(Twist())
+            sent += 1
+        slow = clock[0] - start
+        assert 0.3 <= slow <= 0.1 * (sent + 2), (slow, sent)   # ~1.5 s at 10x would be 30 s
+        spin_for(1.0)                                      # quiet: one 0.5 s wait, then robot0 is silent
+        start = clock[0]
+        spin_for(2.0)
+        assert clock[0] - start > 2.0, clock[0] - start   # free again (held: <= 0.4 s; at 10x: ~20 s)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        proc.terminate()
+        proc.wait(timeout=10)

@@ -7,6 +7,11 @@ smaller of: the distance the footprint (a disc of ``robot_radius``) can
 travel along the arc of the command (constant v, omega) before it touches a
 scan point (a follower swinging towards a wall while it turns is stopped),
 and the clearance in the straight band ahead (radius + ``side_margin``).
+The straight clearance also caps the speed at the braking speed: a robot that
+can decelerate at ``decel`` and reacts after ``latency`` must come to rest
+``d_stop`` before the obstacle (v tau + v^2 / 2a <= clearance - d_stop);
+the linear slow-down alone let a follower reach a wall at 0.65 m/s
+0.3 m away, more than the 0.42 m a 0.5 m/s^2 base needs to stop.
 Reversing into space the scan does not cover (``rear_visible`` false: the
 SICK sees the front 180 deg only) is refused: translation stops. Turning in
 place is always allowed (the Pioneer 3-AT is skid-steer; its collision
@@ -43,6 +48,8 @@ class GuardParams:
     arc_slow: float = 0.2        # arc clearance below which speed is scaled down (d_stop < arc_slow) [m]
     horizon: float = 1.0         # arc length checked ahead (>= d_slow) [m]
     arc_step: float = 0.02       # arc sampling step [m]
+    decel: float = 0.5           # braking deceleration the base achieves (formation_sim max_linear_accel) [m/s^2]
+    latency: float = 0.1         # command to braking delay (one 10 Hz control period) [s]
 
     def validate(self) -> None:
         """Raise ValueError unless 0 <= d_stop < d_slow and the radius is positive."""
@@ -54,6 +61,15 @@ class GuardParams:
             raise ValueError(f'need d_stop < arc_slow, got d_stop={self.d_stop} arc_slow={self.arc_slow}')
         if not (self.horizon >= self.d_slow and self.arc_step > 0.0):
             raise ValueError(f'need horizon >= d_slow and arc_step > 0, got {self.horizon}, {self.arc_step}')
+        if not (self.decel > 0.0 and self.latency >= 0.0):
+            raise ValueError(f'need decel > 0 and latency >= 0, got decel={self.decel} latency={self.latency}')
+
+
+def braking_speed(distance: float, decel: float, latency: float) -> float:
+    """Return the largest speed [m/s] that stops within distance [m]: v latency + v^2 / (2 decel) = distance."""
+    if distance <= 0.0:
+        return 0.0
+    return decel * (math.sqrt(latency ** 2 + 2.0 * distance / decel) - latency)
 
 
 def directional_clearance(points: np.ndarray, direction: float, params: GuardParams) -> float:
@@ -116,8 +132,8 @@ def guard_command(v: float, omega: float, points: np.ndarray, params: GuardParam
     """Return (v, omega, state, clearance) after the guard; points (k,2) in the robot frame.
 
     Clearance: the smaller of directional_clearance (slowing from d_slow) and arc_clearance (slowing
-    from arc_slow), stop at d_stop; reversing without a
-    rear view (rear_visible false) stops translation (clearance 0).
+    from arc_slow), stop at d_stop; the straight clearance also caps |v| at braking_speed; reversing
+    without a rear view (rear_visible false) stops translation (clearance 0).
     """
     if v == 0.0:
         return v, omega, GuardState.CLEAR, float('inf')
@@ -132,6 +148,8 @@ def guard_command(v: float, omega: float, points: np.ndarray, params: GuardParam
     # jamb) must not throttle the robot, a turn swinging into a wall must still be stopped in time.
     scale = min(1.0, (straight - params.d_stop) / (params.d_slow - params.d_stop),
                 (arc - params.d_stop) / (params.arc_slow - params.d_stop))
+    if np.isfinite(straight):
+        scale = min(scale, braking_speed(straight - params.d_stop, params.decel, params.latency) / abs(v))
     if scale < 1.0:
         return v * scale, omega, GuardState.SLOW, clearance
     return v, omega, GuardState.CLEAR, clearance
@@ -148,6 +166,19 @@ def carry_points(points: np.ndarray, pose_then: np.ndarray | None, pose_now: np.
     pts3 = np.zeros((points.shape[0], 3))
     pts3[:, :2] = points
     return se2.compose(se2.inverse(se2.relative(pose_then, pose_now)), pts3)[:, :2]
+
+
+def dead_reckon(pose: np.ndarray, command: np.ndarray, age: float) -> np.ndarray:
+    """Return pose (3,) carried forward by the command (v, omega) held for age [s] (0 if age <= 0).
+
+    The formation state arrives at 4 Hz, one SICK period: the state's pose is up to
+    0.25 s old when the 10 Hz guard uses it, 0.16 m at 0.65 m/s, which a guard that carried
+    the scan only into that pose missed (formation_sim, door_opens under load).
+    """
+    from formation_control.core.formation_model import unicycle_increment
+    if not age > 0.0:
+        return np.asarray(pose, dtype=float)
+    return se2.compose(pose, unicycle_increment(float(command[0]), float(command[1]), min(age, 1.0)))
 
 
 MAX_SCAN_RANGE = 1000.0  # a LaserScan range_max beyond this is garbage, not a laser [m]
