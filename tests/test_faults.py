@@ -9,6 +9,10 @@ the mission to reach its goal (no scenario does yet, README): they stop it after
   commands within REJOIN_LIMIT of its start;
 - a follower's observer: the leader keeps localizing with the others, its diagnostics name robot1
   stale, and robot1's observations are back within REJOIN_LIMIT of the new process's start;
+- a follower's controller, mission to its end (lockstep, so the outcome does not depend on the
+  load): the sim's control barrier waits once for the dead controller, then runs on without it
+  (robot stopped by the command timeout); the restarted controller rejoins and the mission reaches
+  its goal with zero collisions;
 - the leader's md_ekf: both followers publish only zero commands from stale_timeout (1 s) after the
   kill until its respawn; the restarted md_ekf resumes from its checkpoint (diagnostics), its first
   leader position is within RESUME_ERROR of the ground truth (a cold start would put the leader
@@ -16,6 +20,7 @@ the mission to reach its goal (no scenario does yet, README): they stop it after
 """
 from __future__ import annotations
 
+import json
 import os
 import pathlib
 import signal
@@ -35,11 +40,11 @@ RESUME_ERROR = 0.3        # [m] first leader position after an md_ekf restart vs
 WATCH = [sys.executable, str(ROOT / 'tests' / 'fixtures' / 'topic_watch.py')]
 
 
-def start(spawn, tmp_path: pathlib.Path, name: str) -> subprocess.Popen:
+def start(spawn, tmp_path: pathlib.Path, name: str, lockstep: bool = False) -> subprocess.Popen:
     results = tmp_path / 'results'
     return spawn([ROS2, 'launch', 'formation_sim', 'mission.launch.yaml', 'scenario:=door_opens', 'robots:=3',
                   f'results_dir:={results}', 'wall_timeout:=300.0', 'record:=false', 'figures:=false',
-                  'lockstep:=false', 'respawn:=true', f'respawn_delay:={RESPAWN_DELAY}'], name=name)
+                  f'lockstep:={str(lockstep).lower()}', 'respawn:=true', f'respawn_delay:={RESPAWN_DELAY}'], name=name)
 
 
 def lines(watcher: subprocess.Popen, topic: str) -> list[list[str]]:
@@ -175,3 +180,27 @@ def test_killed_follower_controller_robot_stops_by_command_timeout_and_rejoins(s
     print(f'controller outage {restarted - killed:.2f} s, first command {back - restarted:.2f} s after the new '
           f'process started')
     assert back - restarted < REJOIN_LIMIT, back - restarted
+
+
+def test_mission_completes_after_a_follower_controller_restart(spawn, tmp_path):
+    """Issue 8: the follower whose controller died rejoins and the mission completes with zero collisions."""
+    watcher = spawn(WATCH + ['/robot1/cmd_vel:geometry_msgs/msg/Twist:linear.x,angular.z',
+                             '/formation/state:formation_msgs/msg/FormationState'], name='watch')
+    launch = start(spawn, tmp_path, 'mission_follower_restart', lockstep=True)
+    wait_started(watcher, launch)
+    old_pid, killed = kill(launch, '__node:=follower_robot1')
+    assert wait_for(lambda: (child_pid(launch, '__node:=follower_robot1') or old_pid) != old_pid,
+                    RESPAWN_DELAY + 10.0), 'controller not respawned'
+    restarted = process_start_monotonic(child_pid(launch, '__node:=follower_robot1'))
+    assert wait_for(lambda: any(t > restarted for t, *_ in lines(watcher, '/robot1/cmd_vel')), 20.0)
+    try:
+        launch.wait(timeout=360.0)
+    except subprocess.TimeoutExpired:
+        raise AssertionError('mission did not end\n' + launch.log_path.read_text()[-3000:]) from None
+    summary = json.loads((tmp_path / 'results' / 'door_opens' / 'summary.json').read_text())
+    brief = {k: summary.get(k) for k in ('outcome', 'collisions', 'mission_time_s', 'wall_time_s', 'min_clearance_m')}
+    print(f'controller outage {restarted - killed:.2f} s (wall); {brief}')
+    assert summary['goal_reached'], brief
+    assert summary['collisions'] == 0, brief
+    assert summary['sim_timing']['lockstep']
+    assert summary['sim_timing']['control_timeouts'] >= 1   # the barrier waited for the dead controller once

@@ -387,7 +387,8 @@ class MissionMonitor(Node):
                     self.sim_timing = {'lockstep': values.get('lockstep') == 'True',
                                        'lockstep_waits': int(values['lockstep_waits']),
                                        'lockstep_timeouts': int(values['lockstep_timeouts']),
-                                       'achieved_real_time_factor': float(values['achieved_real_time_factor'])}
+                                       'achieved_real_time_factor': float(values['achieved_real_time_factor']),
+                                       'control_timeouts': int(values.get('control_timeouts', 0))}
             except ValueError:
                 continue
 
