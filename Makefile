@@ -8,6 +8,7 @@ BUILD_STAMP := install/.formation_build.stamp
 SOURCES := $(wildcard $(shell git ls-files --cached --others --exclude-standard src 2>/dev/null || find src -type f)) colcon.meta
 SCENARIO ?= door_opens
 ROBOTS ?= 3
+DEMO_ARGS ?=        # extra launch arguments, e.g. DEMO_ARGS=filter:=joint
 ENV := source ./env.sh &&
 
 .PHONY: setup build test demo bench-deps clean
@@ -28,7 +29,7 @@ test: build
 	$(ENV) tooling/run_tests.sh
 
 demo: build
-	$(ENV) tooling/run_demo.sh "$(SCENARIO)" "$(ROBOTS)"
+	$(ENV) tooling/run_demo.sh "$(SCENARIO)" "$(ROBOTS)" $(DEMO_ARGS)
 
 # Soak benchmark (issue 8, README "Soak run"): loop_250m driven round and round for SOAK_MINUTES of sim
 # time with SOAK_ROBOTS robots, every node's RSS sampled; not part of `make test` (~1.5-2 wall min per sim min).

@@ -194,7 +194,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument('--seed', type=int, default=7)
     p.add_argument('--world', default='synthetic', help='formation_sim map name, or "synthetic"')
     p.add_argument('--robots', type=int, default=3)
-    p.add_argument('--filter', default=','.join(FILTERS))
+    p.add_argument('--filter', default='ekf,md_ekf,schmidt', help=f'comma list of {",".join(FILTERS)}')
     p.add_argument('--steps', type=int, default=300)
     p.add_argument('--association', choices=('jcbb', 'known'), default='jcbb')
     p.add_argument('--md-variant', choices=MD_VARIANTS, default=DEFAULT_MD_VARIANT)

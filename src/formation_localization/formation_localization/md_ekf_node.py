@@ -60,7 +60,7 @@ DEFAULTS = {
 }
 DESCRIPTIONS = {
     'robots': 'robot ids, leader first',
-    'filter': 'update: ekf | md_ekf | schmidt',
+    'filter': 'update: ekf | md_ekf | schmidt | joint (formation + map EKF, beyond the paper)',
     'md_variant': 'MD-EKF noise model: augmented | paper | previous_noise | regularised',
     'ic_probability': 'individual compatibility chi-square confidence [1]',
     'jc_probability': 'joint compatibility chi-square confidence [1]',

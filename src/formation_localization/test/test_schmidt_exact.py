@@ -3,8 +3,9 @@
 With every random input (map draw, initial error, odometry and observation noise) scaled by a tiny
 eps, the filter is a linear system and its error is e_k = eps A_k z, z the stacked standard-normal
 inputs. A_k is built column by column (one replay per input) and A_k A_kᵀ must equal P_k: the
-consider bookkeeping (P_RM propagated and updated, the map never updated) is exact. The ekf, which
-treats the map noise as white, must fail the same check (the test can fail).
+consider bookkeeping (P_RM propagated and updated, the map never updated) is exact; so is the joint
+filter's (the map's mean and covariance updated too). The ekf, which treats the map noise as white,
+must fail the same check (the test can fail).
 """
 import numpy as np
 import pytest
@@ -92,9 +93,22 @@ def _normalised_covariance_eigenvalues(name):
     return np.linalg.eigvalsh(0.5 * (whitened + np.swapaxes(whitened, 1, 2)))
 
 
-def test_schmidt_covariance_is_the_exact_error_covariance_in_the_linear_limit():
-    eig = _normalised_covariance_eigenvalues('schmidt')
+@pytest.mark.parametrize('name', ['schmidt', 'joint'])
+def test_schmidt_covariance_is_the_exact_error_covariance_in_the_linear_limit(name):
+    """schmidt (map considered) and joint (map estimated too): both keep the exact bookkeeping."""
+    eig = _normalised_covariance_eigenvalues(name)
     assert np.max(np.abs(eig - 1.0)) < 1e-3, eig
+
+
+def test_joint_estimate_is_more_accurate_than_the_consider_one_in_the_linear_limit():
+    """The joint filter also updates the map, so its exact error covariance is below schmidt's (trace)."""
+    setup = _setup()
+    dim = setup[-1][-1]
+    traces = {}
+    for name in ('schmidt', 'joint'):
+        _, p = _errors(name, np.zeros(dim), *setup)
+        traces[name] = np.trace(p[-1])
+    assert traces['joint'] < traces['schmidt'], traces
 
 
 @pytest.mark.parametrize('name', ['ekf'])

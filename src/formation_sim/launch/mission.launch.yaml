@@ -12,6 +12,7 @@ launch:
 - arg: {name: real_time_factor, default: '1.0', description: sim seconds per wall second}
 - arg: {name: lockstep, default: 'false', description: "sim holds /clock after each scan until the local planner has answered it (/planning/local_status stamped >= the scan): results independent of CPU load"}
 - arg: {name: seed, default: '0', description: seed of the simulated noise}
+- arg: {name: filter, default: md_ekf, description: 'the leader''s filter: md_ekf (paper) | ekf | schmidt | joint'}
 - arg: {name: results_dir, default: results, description: 'directory of <results_dir>/<scenario>/ (summary.json, figures, mission.mcap)'}
 - arg: {name: record, default: 'true', description: record every topic into <results_dir>/<scenario>/mission.mcap}
 - arg: {name: live_view, default: 'false', description: 'serve every topic to Foxglove on ws://127.0.0.1:<live_view_port>'}
@@ -56,6 +57,7 @@ launch:
     - {from: $(var scenario_file)}
     - {from: $(var formation_file)}
     - {name: checkpoint_file, value: $(var results_dir)/$(var scenario)/md_ekf_checkpoint.npz}
+    - {name: filter, value: $(var filter)}
     - {name: use_sim_time, value: true}
 - node:
     pkg: formation_planning

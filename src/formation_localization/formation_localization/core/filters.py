@@ -65,7 +65,7 @@ from formation_control.core.se2 import wrap_angle
 from formation_localization.core.features import StochasticMap
 from formation_localization.core.measurement import linearized_measurement
 
-FILTERS = ('ekf', 'md_ekf', 'schmidt')
+FILTERS = ('ekf', 'md_ekf', 'schmidt', 'joint')
 MD_VARIANTS = ('augmented', 'paper', 'previous_noise', 'regularised')
 DEFAULT_MD_VARIANT = 'previous_noise'
 
@@ -343,12 +343,13 @@ def common_offset_covariance(columns: np.ndarray, group: np.ndarray) -> np.ndarr
     return full
 
 
-def _linearise(x_r: np.ndarray, pairings: Pairings, stochastic_map: StochasticMap) -> _Linearisation:
-    """Return the stacked eq.-5 linearisation of the pairings at x_r."""
+def _linearise(x_r: np.ndarray, pairings: Pairings, stochastic_map: StochasticMap,
+               map_params: np.ndarray | None = None) -> _Linearisation:
+    """Return the stacked eq.-5 linearisation of the pairings at x_r (and at map_params (n,2), default the map's)."""
     k = len(pairings)
-    mp = stochastic_map.features
+    params = stochastic_map.features.params if map_params is None else map_params
     nu, h_r, g_blk, h_e = linearized_measurement(x_r, pairings.robot, pairings.types,
-                                                 mp.params[pairings.feature], pairings.params)
+                                                 params[pairings.feature], pairings.params)
     feats, inv = np.unique(pairings.feature, return_inverse=True)
     g_f = np.zeros((2 * k, 2 * feats.size))
     for j in range(2):
@@ -366,7 +367,14 @@ def _linearise(x_r: np.ndarray, pairings: Pairings, stochastic_map: StochasticMa
 
 
 class FormationFilter:
-    """Leader-centric formation filter; ``name`` selects the update (ekf, md_ekf, schmidt)."""
+    """Leader-centric formation filter; ``name`` selects the update (ekf, md_ekf, schmidt, joint).
+
+    ``joint`` (beyond the paper, diagnosis of the live over-confidence): one EKF over the formation
+    and the whole map, the map's mean and covariance updated with the formation (EKF-SLAM started
+    from the a-priori map). It is linearised at the refined map, so the product of the position
+    error and the map-angle error that the consider (schmidt) and differenced filters leave out of
+    their linearisation at the a-priori map shrinks as the map angles are learnt.
+    """
 
     def __init__(self, name: str, x_r: np.ndarray, p_r: np.ndarray, stochastic_map: StochasticMap,
                  md_variant: str = DEFAULT_MD_VARIANT) -> None:
@@ -392,6 +400,9 @@ class FormationFilter:
         """Replace the a-priori map; resets the MD memory and the Schmidt cross-covariance."""
         self.map = stochastic_map
         self.p_rm = np.zeros((self.x.size, stochastic_map.joint_covariance.shape[0]))
+        self.map_params = stochastic_map.features.params.astype(float).copy()  # joint: the refined map mean
+        self.p_mm = stochastic_map.joint_covariance.astype(float).copy()       # joint: its covariance
+        self._pending_map: tuple[np.ndarray, np.ndarray] | None = None
         self._previous: _Previous | None = None
         self._f_acc = np.eye(self.x.size)
         self._q_acc = np.zeros((self.x.size, self.x.size))
@@ -420,9 +431,12 @@ class FormationFilter:
         t0 = time.perf_counter()
         if len(pairings) == 0:
             return UpdateResult(True, mode='none')
-        lin = _linearise(self.x, pairings, self.map)
+        self._pending_map = None
+        lin = _linearise(self.x, pairings, self.map, self.map_params if self.name == 'joint' else None)
         try:
-            if self.name == 'schmidt':
+            if self.name == 'joint':
+                out = self._update_joint(lin)
+            elif self.name == 'schmidt':
                 out = self._update_schmidt(lin)
             elif self.name == 'md_ekf' and self._previous is not None and len(self._previous.pairings):
                 out = self._update_md(lin)
@@ -441,6 +455,8 @@ class FormationFilter:
         self.x, self.p = x_new, p_new
         if p_rm_new is not None:
             self.p_rm = p_rm_new
+        if self._pending_map is not None:
+            self.map_params, self.p_mm = self._pending_map
         self._previous = _Previous(self.x.copy(), pairings, obs_noise)
         self._f_acc = np.eye(self.x.size)
         self._q_acc = np.zeros_like(self.p)
@@ -484,6 +500,28 @@ class FormationFilter:
         p_new = 0.5 * (p_new + p_new.T)
         p_rm_new = a @ self.p_rm + b @ pm[lin.cols, :]
         return self._apply(k @ lin.nu), (p_new, nis, 'consider', p_rm_new, None)
+
+
+    def _update_joint(self, lin: _Linearisation):
+        n, m = self.x.size, self.p_mm.shape[0]
+        h = np.zeros((lin.dof, n + m))
+        h[:, :n] = lin.h_r
+        h[:, n + lin.cols] = lin.g_f
+        p = np.block([[self.p, self.p_rm], [self.p_rm.T, self.p_mm]])
+        ph = p @ h.T
+        s = h @ ph + lin.r_e
+        s = 0.5 * (s + s.T)
+        k = np.linalg.solve(s, ph.T).T
+        nis = float(lin.nu @ np.linalg.solve(s, lin.nu))
+        a = np.eye(n + m) - k @ h
+        p_new = a @ p @ a.T + k @ lin.r_e @ k.T
+        p_new = 0.5 * (p_new + p_new.T)
+        dz = k @ lin.nu
+        reason = check_covariance(p_new[n:, n:])
+        if reason:
+            return None, f'joint map covariance: {reason}'
+        self._pending_map = (self.map_params + dz[n:].reshape(-1, 2), p_new[n:, n:])
+        return self._apply(dz[:n]), (p_new[:n, :n], nis, 'joint', p_new[:n, n:], None)
 
 
 def nees(x_true: np.ndarray, x_est: np.ndarray, p: np.ndarray) -> float:

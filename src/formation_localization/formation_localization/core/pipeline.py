@@ -164,8 +164,10 @@ class LeaderPipeline:
         else:
             self.filter.set_map(stochastic_map)
         restored = self._restored_p_rm
-        if restored is not None and restored.shape == self.filter.p_rm.shape:
-            self.filter.p_rm = restored.copy()  # the same map again after a restart: keep the cross-covariance
+        # The same map again after a restart: keep the cross-covariance (schmidt). Not for joint: the
+        # checkpoint has no refined map, and its cross-covariance with the a-priori map need not be PSD.
+        if restored is not None and restored.shape == self.filter.p_rm.shape and self.filter.name != 'joint':
+            self.filter.p_rm = restored.copy()
         self._restored_p_rm = None
         return ''
 
