@@ -28,3 +28,4 @@ local_planner:
     seed: 0
     leader_frame: robot0/base_link
     replan_cooldown: 5.0    # [s]
+    dead_end_cycles: 3      # consecutive dead-end cycles (0.25 s each) before a replan request

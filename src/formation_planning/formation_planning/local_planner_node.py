@@ -79,6 +79,11 @@ class LocalPlannerNode(Node):
             seed=int(declare(self, 'seed', d.seed, 'sampling seed')))
         self.leader_frame = str(declare(self, 'leader_frame', 'robot0/base_link', 'frame of the fused features'))
         self.replan_cooldown = float(declare(self, 'replan_cooldown', 5.0, 'min time between replan requests [s]'))
+        # One cycle's dead end can be a transient of the fused view (session 4: the leader in the door of
+        # door_opens, one scan without a reachable waypoint, then paths again): replan only if it persists.
+        self.dead_end_cycles = int(declare(self, 'dead_end_cycles', 3,
+                                           'consecutive dead-end cycles before a replan request [1]'))
+        self.dead_end_run = 0
         checks = [(p.size > 0 and p.resolution > 0 and p.size / p.resolution <= 2000, 'size/resolution'),
                   (p.samples >= 1 and p.fov_samples >= 1, 'samples, fov_samples >= 1'),
                   (p.fov_decimation >= 1, 'fov_decimation >= 1'), (p.laser_range > 0, 'laser_range > 0'),
@@ -94,6 +99,7 @@ class LocalPlannerNode(Node):
                    'occlusion_margin, robot_radius, footprint_radius >= 0'),
                   (0 <= p.occlusion_risk < 1, 'occlusion_risk in [0, 1)'),
                   (math.isfinite(p.target_tie) and p.target_tie >= 0, 'target_tie >= 0'),
+                  (self.dead_end_cycles >= 1, 'dead_end_cycles >= 1'),
                   (math.isfinite(p.clearance_weight) and p.clearance_weight >= 0 and math.isfinite(p.clearance_radius),
                    'clearance_weight >= 0, clearance_radius finite')]
         for ok, what in checks:
@@ -198,13 +204,20 @@ class LocalPlannerNode(Node):
             se = np.sqrt(np.clip(result.risk * (1 - result.risk), 0, None) / self.planner.p.samples)
             self.map_pub.publish(risk_map_msg(result.risk, se, result.grid, self.planner.p.samples, local_header))
             self.grid_pub.publish(occupancy_msg(result.risk, result.grid, local_header))
+        if not result.dead_end:
+            self.dead_end_run = 0
         if result.ok:
             self.path_pub.publish(path_msg(result.path_map, Header(frame_id='map', stamp=now)))
             self.publish_status(MissionStatus.EXECUTING, result.reason or 'local path', result.target)
         elif result.dead_end:
             self.stats['dead_ends'] += 1
-            self.publish_status(MissionStatus.REPLANNING, result.reason, result.target)
-            self.request_replan()
+            self.dead_end_run += 1
+            if self.dead_end_run >= self.dead_end_cycles:
+                self.publish_status(MissionStatus.REPLANNING, result.reason, result.target)
+                self.request_replan()
+            else:
+                self.publish_status(MissionStatus.IDLE, f'{result.reason} ({self.dead_end_run} of '
+                                    f'{self.dead_end_cycles} before replanning)', result.target)
         else:
             self.publish_status(MissionStatus.IDLE, result.reason, result.target)
 

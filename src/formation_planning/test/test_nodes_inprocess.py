@@ -97,9 +97,24 @@ def test_pipeline_and_bad_messages(ros):
         # Dead end (leader boxed in, a follower looks back so the box is seen): the local planner
         # publishes its memory and a replan request; the global planner replans (REPLANNING).
         e = 0.225
+        open_view, open_state = list(fused.features), list(st.state)
         fused.features = feature_msgs_from_set(segment_lines([(-e, -e, e, -e), (e, -e, e, e), (e, e, -e, e),
                                                               (-e, e, -e, -e)]))
         st.state = [2.5, 0.0, 0.0, 0.0, 0.0, np.pi, -1.3, -0.75, 0.0]
+        # One dead-end cycle alone (a transient of the fused view) requests no replan (dead_end_cycles 3).
+        for _ in range(2):  # one view (a second only if the first was lost): 1-2 dead-end cycles < 3
+            state_pub.publish(st)
+            spin_until(ex, lambda: False, 0.3)
+            fused_pub.publish(fused)
+            if spin_until(ex, lambda: nodes[2].stats['dead_ends'] >= 1, 3.0):
+                break
+        assert nodes[2].stats['dead_ends'] >= 1
+        box_view, box_state = fused.features, list(st.state)
+        fused.features, st.state = open_view, open_state
+        paths = len(got['local'])
+        assert spin_until(ex, lambda: publish_and_check() and len(got['local']) > paths)
+        assert nodes[2].stats['replan_requests'] == 0 and nodes[2].dead_end_run == 0
+        fused.features, st.state = box_view, box_state
 
         def dead_end():
             state_pub.publish(st)
