@@ -1,19 +1,27 @@
-"""The whole mission as real processes: `ros2 launch formation_sim mission.launch.yaml` (paper Fig. 4).
+"""The whole mission as real processes: `ros2 launch formation_sim mission.launch.yaml` (paper Figs. 3f, 4).
 
-door_opens runs once (mission_common: 3 robots, lockstep incl. the controllers' control barrier)
-and the tests check its summary.json: goal reached, zero collisions, the later waypoint through
-the door (Fig. 4). NOT asserted here (known failure, README "The whole mission"): the issue's
+door_opens and door_risky_short run once each (mission_common: 3 robots, lockstep incl. the
+controllers' control barrier) and the tests check their summary.json: goal reached, zero
+collisions; door_opens: the later waypoint through the door (Fig. 4); door_risky_short (Fig. 3 c/f
+on a smaller floor, office_door_closed_short: the full door_risky takes ~7 min of wall time): the
+threshold-0.1 plan through the mapped-open door, the replan in front of the closed door, the goal by
+the side corridor. NOT asserted here (known failure, README "The whole mission"): the issue's
 MD-EKF consistency goal nees_below_upper_fraction >= 0.9 on the live mission (measured 0.2-0.85);
-tests/mission_nees.py checks it (not collected). door_risky (Fig. 3f) is in
-tests/mission_door_risky.py, not collected either (turn-round deadlock, ~8 min wall).
+tests/mission_nees.py checks it (not collected). The full door_risky is in
+tests/mission_door_risky.py, not collected either (~7 min wall).
 """
 from __future__ import annotations
 
 import math
 
+import pytest
+
 from mission_common import check_common, mission
 
 DOOR_NEAR = 1.0           # the leader passes "through the door" when within this of its centre [m]
+SHORT_DOOR = (14.0, 0.0)  # office_door_closed_short: the closed door's centre [m]
+SHORT_DOOR_ROUTE = 15.5   # its global plan through the door, start to goal [m]
+REPLAN_NEAR = 6.0         # "in front of the door": the dead end is seen 4 m before it (Fig. 3f) [m]
 
 
 def test_door_opens_takes_a_later_waypoint_through_the_door(spawn, tmp_path):
@@ -37,3 +45,17 @@ def test_door_opens_reports_timing_and_consistency(spawn, tmp_path):
     assert 0.0 <= summary['nees_below_upper_fraction'] <= 1.0
     assert summary['position_rmse_m'] < 0.5               # localized, not lost (measured 0.07-0.15 m)
     assert summary['messages_dropped'] == 0
+
+
+def test_door_risky_short_replans_in_front_of_the_closed_door(spawn, tmp_path):
+    """Fig. 3 c/f: threshold 0.1 plans through the mapped-open door; it is closed -> replan -> side corridor."""
+    summary = mission(spawn, tmp_path, 'door_risky_short')
+    check_common(summary)
+    assert summary['risk_threshold'] == pytest.approx(0.1)
+    assert summary['replans'] >= 1 and summary['global_plans'] >= 2
+    # every replan happened in front of the door, on the corridor side (x < 14), not on the way
+    for x, y in summary['replan_points']:
+        assert x < SHORT_DOOR[0] and math.hypot(x - SHORT_DOOR[0], y - SHORT_DOOR[1]) < REPLAN_NEAR, \
+            summary['replan_points']
+    assert summary['door_distance_m']['door'] > 0.5            # the leader never reached the closed door's plane
+    assert summary['path_length_m'] > SHORT_DOOR_ROUTE + 4.0    # the goal by the longer side corridor

@@ -20,7 +20,7 @@ from formation_sim.core.simulator import Simulator
 from formation_sim.core.world import load_world, resolve_world_path
 from formation_sim.paths import data_dirs
 
-WORLDS = ['office_door', 'office_door_closed', 'office_door_opens', 'loop_250m', 'loop_250m_box']
+WORLDS = ['office_door', 'office_door_closed', 'office_door_closed_short', 'office_door_opens', 'loop_250m', 'loop_250m_box']
 STEP = 0.05  # sim step [s], as the sim node's default
 
 

@@ -17,7 +17,8 @@ from formation_sim.core.simulator import Simulator
 from formation_sim.core.world import load_world
 from formation_sim.paths import resolve_world_path
 
-WORLDS = ('office_door', 'office_door_closed', 'office_door_opens', 'loop_250m', 'loop_250m_box')
+WORLDS = ('office_door', 'office_door_closed', 'office_door_closed_short', 'office_door_opens', 'loop_250m',
+          'loop_250m_box')
 ROBOT_COUNTS = (1, 2, 3, 4, 5)
 CONFIG_DIR = pathlib.Path(__file__).resolve().parents[1] / 'config' / 'formations'
 # Formation side the controllers keep [m]. formation_control's teammate repulsion acts below a disc

@@ -7,7 +7,7 @@
 # config/scenarios/<scenario>.yaml (one section per node), the spawn-dependent file
 # config/formations/<world>_<robots>.yaml (MD-EKF initial poses, spacing), then the launch args.
 launch:
-- arg: {name: scenario, default: door_opens, description: 'door_risky | door_safe | door_opens | loop_250m (config/scenarios/<scenario>.yaml)'}
+- arg: {name: scenario, default: door_opens, description: 'door_risky | door_safe | door_opens | door_risky_short | loop_250m (config/scenarios/<scenario>.yaml)'}
 - arg: {name: robots, default: '3', description: 'number of robots 2..5 (2 line, 3 triangle, 4 square, 5 pentagon)'}
 - arg: {name: real_time_factor, default: '1.0', description: sim seconds per wall second}
 - arg: {name: lockstep, default: 'false', description: "sim holds /clock after each scan until the local planner has answered it (/planning/local_status stamped >= the scan): results independent of CPU load"}
@@ -28,7 +28,7 @@ launch:
 # scenario -> world (a scenario not listed here is a world name itself)
 - let:
     name: world
-    value: "$(eval '\\'office_door_closed\\' if \\'$(var scenario)\\' in (\\'door_risky\\', \\'door_safe\\') else (\\'office_door_opens\\' if \\'$(var scenario)\\' == \\'door_opens\\' else \\'$(var scenario)\\')')"
+    value: "$(eval '\\'office_door_closed\\' if \\'$(var scenario)\\' in (\\'door_risky\\', \\'door_safe\\') else (\\'office_door_opens\\' if \\'$(var scenario)\\' == \\'door_opens\\' else (\\'office_door_closed_short\\' if \\'$(var scenario)\\' == \\'door_risky_short\\' else \\'$(var scenario)\\'))')"
 - let: {name: scenario_file, value: $(find-pkg-share formation_sim)/config/scenarios/$(var scenario).yaml}
 - let: {name: formation_file, value: $(find-pkg-share formation_sim)/config/formations/$(var world)_$(var robots).yaml}
 - include:
