@@ -13,10 +13,12 @@ tests/mission_door_risky.py, not collected either (~7 min wall).
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 
-from mission_common import check_common, mission
+from conftest import stop_process_group, wait_for
+from mission_common import ROS2, check_common, mission
 
 DOOR_NEAR = 1.0           # the leader passes "through the door" when within this of its centre [m]
 SHORT_DOOR = (14.0, 0.0)  # office_door_closed_short: the closed door's centre [m]
@@ -59,3 +61,28 @@ def test_door_risky_short_replans_in_front_of_the_closed_door(spawn, tmp_path):
             summary['replan_points']
     assert summary['door_distance_m']['door'] > 0.5            # the leader never reached the closed door's plane
     assert summary['path_length_m'] > SHORT_DOOR_ROUTE + 4.0    # the goal by the longer side corridor
+
+
+GLOBAL_PATH = re.compile(r'global path: \d+ points, ([0-9.]+) m, threshold ([0-9.]+)')
+
+
+def first_global_plan(spawn, tmp_path, scenario: str) -> tuple[float, float]:
+    """Launch the scenario, return (length [m], threshold) of the global planner's first plan, stop it."""
+    proc = spawn([ROS2, 'launch', 'formation_sim', 'mission.launch.yaml', f'scenario:={scenario}', 'robots:=3',
+                  f'results_dir:={tmp_path / "results"}', 'lockstep:=true', 'record:=false', 'figures:=false'],
+                 name=f'plan_{scenario}')
+    try:
+        found = wait_for(lambda: GLOBAL_PATH.search(proc.log_path.read_text()) is not None, 90.0)
+        assert found, f'{scenario}: no global plan\n' + proc.log_path.read_text()[-3000:]
+        length, threshold = GLOBAL_PATH.search(proc.log_path.read_text()).groups()
+        return float(length), float(threshold)
+    finally:
+        stop_process_group(proc)
+
+
+def test_the_risk_threshold_chooses_the_door_or_the_corridor(spawn, tmp_path):
+    """Fig. 3 c/d on office_door_closed: 0.1 admits the poorly mapped door (~41 m), 0.05 the corridor (~61 m)."""
+    risky = first_global_plan(spawn, tmp_path, 'door_risky')
+    safe = first_global_plan(spawn, tmp_path, 'door_safe')
+    assert risky[1] == pytest.approx(0.1) and safe[1] == pytest.approx(0.05)
+    assert risky[0] < 48.0 < 55.0 < safe[0], (risky, safe)   # door route 41.2 m, corridor 61-62 m
