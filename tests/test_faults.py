@@ -91,6 +91,18 @@ def wait_started(watcher: subprocess.Popen, launch: subprocess.Popen) -> None:
     assert ok, 'mission did not start\n' + launch.log_path.read_text()[-3000:]
 
 
+def restart_follower_controller(launch: subprocess.Popen, watcher: subprocess.Popen) -> tuple[float, float]:
+    """Kill robot1's controller, wait for the launch to respawn it and for its first command.
+
+    Returns (kill time, start of the new process), both on the time.monotonic() clock."""
+    old_pid, killed = kill(launch, '__node:=follower_robot1')
+    assert wait_for(lambda: (child_pid(launch, '__node:=follower_robot1') or old_pid) != old_pid,
+                    RESPAWN_DELAY + 10.0), 'controller not respawned'
+    restarted = process_start_monotonic(child_pid(launch, '__node:=follower_robot1'))
+    assert wait_for(lambda: any(t > restarted for t, *_ in lines(watcher, '/robot1/cmd_vel')), 20.0)
+    return killed, restarted
+
+
 def test_killed_observer_leader_keeps_localizing_and_robot_rejoins(spawn, tmp_path):
     watcher = spawn(WATCH + ['/formation/state:formation_msgs/msg/FormationState',
                              '/robot1/observations:formation_msgs/msg/FeatureObservations',
@@ -166,11 +178,7 @@ def test_killed_follower_controller_robot_stops_by_command_timeout_and_rejoins(s
                              '/formation/state:formation_msgs/msg/FormationState'], name='watch')
     launch = start(spawn, tmp_path, 'mission_follower_fault')
     wait_started(watcher, launch)
-    old_pid, killed = kill(launch, '__node:=follower_robot1')
-    assert wait_for(lambda: (child_pid(launch, '__node:=follower_robot1') or old_pid) != old_pid,
-                    RESPAWN_DELAY + 10.0), 'controller not respawned'
-    restarted = process_start_monotonic(child_pid(launch, '__node:=follower_robot1'))
-    assert wait_for(lambda: any(t > restarted for t, *_ in lines(watcher, '/robot1/cmd_vel')), 20.0)
+    killed, restarted = restart_follower_controller(launch, watcher)
     time.sleep(1.0)
     # 0.5 s command timeout + braking at the Pioneer's 0.5 m/s^2 from at most 0.7 m/s: 1.9 s
     still = [(t, float(v), float(w)) for t, v, w in lines(watcher, '/robot1/ground_truth')
@@ -188,11 +196,7 @@ def test_mission_completes_after_a_follower_controller_restart(spawn, tmp_path):
                              '/formation/state:formation_msgs/msg/FormationState'], name='watch')
     launch = start(spawn, tmp_path, 'mission_follower_restart', lockstep=True)
     wait_started(watcher, launch)
-    old_pid, killed = kill(launch, '__node:=follower_robot1')
-    assert wait_for(lambda: (child_pid(launch, '__node:=follower_robot1') or old_pid) != old_pid,
-                    RESPAWN_DELAY + 10.0), 'controller not respawned'
-    restarted = process_start_monotonic(child_pid(launch, '__node:=follower_robot1'))
-    assert wait_for(lambda: any(t > restarted for t, *_ in lines(watcher, '/robot1/cmd_vel')), 20.0)
+    killed, restarted = restart_follower_controller(launch, watcher)
     try:
         launch.wait(timeout=360.0)
     except subprocess.TimeoutExpired:

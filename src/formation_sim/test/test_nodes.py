@@ -18,6 +18,14 @@ def run_node(module, *ros_args, timeout=30):
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
+def start_sim(*params: str) -> subprocess.Popen:
+    """Start the sim node on DOMAIN with the given ``name:=value`` parameters."""
+    args = [a for value in params for a in ('-p', value)]
+    return subprocess.Popen([sys.executable, '-m', 'formation_sim.sim_node', '--ros-args', *args],
+                            env=dict(os.environ, ROS_DOMAIN_ID=DOMAIN), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
 def one_line(stderr):
     lines = [ln for ln in stderr.splitlines() if ln.strip()]
     assert len(lines) == 1, stderr
@@ -106,10 +114,7 @@ def test_sim_node_topics_door_service_and_bad_commands(monkeypatch):
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import LaserScan
 
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
-    proc = subprocess.Popen([sys.executable, '-m', 'formation_sim.sim_node', '--ros-args', '-p', 'robots:=2',
-                             '-p', 'world:=office_door_opens', '-p', 'real_time_factor:=4.0'],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = start_sim('robots:=2', 'world:=office_door_opens', 'real_time_factor:=4.0')
     rclpy.init()
     node = Node('sim_probe')
     try:
@@ -168,11 +173,8 @@ def test_lockstep_holds_sim_until_commands_arrive(monkeypatch):
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import LaserScan
 
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
-    proc = subprocess.Popen([sys.executable, '-m', 'formation_sim.sim_node', '--ros-args', '-p', 'robots:=1',
-                             '-p', 'world:=office_door_opens', '-p', 'real_time_factor:=10.0',
-                             '-p', 'lockstep:=true', '-p', 'lockstep_timeout:=0.5'],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = start_sim('robots:=1', 'world:=office_door_opens', 'real_time_factor:=10.0', 'lockstep:=true',
+                     'lockstep_timeout:=0.5')
     rclpy.init()
     node = Node('lockstep_probe')
     try:
@@ -215,12 +217,8 @@ def test_lockstep_barrier_waits_for_a_status_stamped_at_the_scan(monkeypatch):
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import LaserScan
 
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
-    proc = subprocess.Popen([sys.executable, '-m', 'formation_sim.sim_node', '--ros-args', '-p', 'robots:=1',
-                             '-p', 'world:=office_door_opens', '-p', 'real_time_factor:=10.0',
-                             '-p', 'lockstep:=true', '-p', 'lockstep_timeout:=0.5',
-                             '-p', 'lockstep_barrier:=/test/status'],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = start_sim('robots:=1', 'world:=office_door_opens', 'real_time_factor:=10.0', 'lockstep:=true',
+                     'lockstep_timeout:=0.5', 'lockstep_barrier:=/test/status')
     rclpy.init()
     node = Node('barrier_probe')
     try:
@@ -272,12 +270,9 @@ def test_lockstep_control_period_holds_sim_for_a_slow_controller(monkeypatch):
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import LaserScan
 
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
-    proc = subprocess.Popen([sys.executable, '-m', 'formation_sim.sim_node', '--ros-args', '-p', 'robots:=1',
-                             '-p', 'world:=office_door_opens', '-p', 'real_time_factor:=10.0',
-                             '-p', 'lockstep:=true', '-p', 'lockstep_timeout:=0.5',
-                             '-p', 'lockstep_barrier:=/test/status', '-p', 'lockstep_control_period:=0.1'],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = start_sim('robots:=1', 'world:=office_door_opens', 'real_time_factor:=10.0', 'lockstep:=true',
+                     'lockstep_timeout:=0.5', 'lockstep_barrier:=/test/status',
+                     'lockstep_control_period:=0.1')
     rclpy.init()
     node = Node('control_barrier_probe')
     try:
