@@ -105,6 +105,8 @@ class MissionMonitor(Node):
         self.declare_parameter('lap_goals', Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
             description='lap mode: the loop as [x0, y0, x1, y1, ...] in map [m], driven in this order, repeatedly'))
         self._declare('lap_goal_tolerance', 2.0, 'lap mode: leader distance to a leg end that starts the next leg [m]')
+        self.declare_parameter('goal', Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
+            description="the mission's goal [x, y] in map [m] (the global planner's goal); unset: the world's"))
         p = self.get_parameter
         self.scenario = str(p('scenario').value)
         robots = int(p('robots').value)
@@ -112,7 +114,10 @@ class MissionMonitor(Node):
             raise ValueError(f'parameter robots: must be 1..5, got {robots}')
         self.robot_ids = [f'robot{i}' for i in range(robots)]
         self.world = load_world(resolve_world_path(str(p('world').value)))
-        self.goal = np.asarray(self.world.goal, dtype=float)
+        goal = p('goal').value
+        self.goal = np.asarray(self.world.goal if goal is None or len(goal) == 0 else goal, dtype=float)
+        if self.goal.shape != (2,) or not np.all(np.isfinite(self.goal)):
+            raise ValueError(f'parameter goal: need [x, y] finite, got {list(goal or [])}')
         self.timeout = float(p('timeout_override').value) or float(p('timeout').value)
         self.offsets = spring_damper.formation_offsets(len(self.robot_ids), float(p('spacing').value))
         self.out_dir = pathlib.Path(str(p('results_dir').value)) / self.scenario

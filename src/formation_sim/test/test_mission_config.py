@@ -10,7 +10,7 @@ from formation_sim import mission_config
 PKG = pathlib.Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize('world', ['office_door_closed', 'office_door_opens', 'loop_250m'])
+@pytest.mark.parametrize('world', ['office_door_closed', 'office_door_closed_short', 'office_door_opens', 'loop_250m'])
 @pytest.mark.parametrize('robots', [2, 3, 5])
 def test_formation_file_is_the_sim_spawn(world, robots):
     data = yaml.safe_load((PKG / 'config' / 'formations' / f'{world}_{robots}.yaml').read_text())
@@ -47,3 +47,22 @@ def test_thresholds_per_scenario():
 def test_mission_launch_spawns_at_the_control_spacing():
     text = (PKG / 'launch' / 'mission.launch.yaml').read_text()
     assert f"- {{name: spacing, value: '{mission_config.CONTROL_SPACING}'}}" in text
+
+
+SCENARIOS = sorted((PKG / 'config' / 'scenarios').glob('*.yaml'))
+
+
+@pytest.mark.parametrize('path', SCENARIOS, ids=lambda p: p.stem)
+def test_the_monitor_judges_the_goal_the_global_planner_plans_to(path):
+    """The mission monitor's goal (its `goal` parameter, else its world's) is the global planner's goal.
+
+    loop_250m's planner goal (60, 45) differed from its world's goal (0, 10), which lies on the way:
+    the monitor declared the goal reached 12.9 m after the start (session 4)."""
+    from formation_sim.core.world import load_world
+    from formation_sim.paths import resolve_world_path
+
+    scenario = yaml.safe_load(path.read_text())
+    planner_goal = scenario['global_planner']['ros__parameters']['goal']
+    monitor = scenario['mission_monitor']['ros__parameters']
+    goal = monitor.get('goal') or list(load_world(resolve_world_path(monitor['world'])).goal)
+    assert goal == pytest.approx(planner_goal), (path.stem, goal, planner_goal)

@@ -9,6 +9,8 @@ mission_monitor:
   ros__parameters:
     scenario: loop_250m
     world: loop_250m
+    goal: [60.0, 45.0]         # = global_planner goal (the world file's goal [0, 10] lies on the way there:
+                               # until session 4 the monitor used it and ended the mission 12.9 m after the start)
     timeout: 900.0             # [s, sim]
     # Soak / lap mode only (launch arg laps:=true, `make soak`): the loop's corridor corners, driven
     # anticlockwise from the start (5, 0) east through the hall side, north, west, south, again and
