@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from formation_planning.core.global_planner import (EIGHT, bottleneck_level, inflate, plan_fixed, plan_min_risk,
-                                                    plan_on_map, plan_stepwise, shortest_path)
+from formation_planning.core.global_planner import (EIGHT, bottleneck_level, escape_start, inflate, plan_fixed,
+                                                    plan_min_risk, plan_on_map, plan_stepwise, shortest_path)
 from formation_planning.core.grid import SQRT2, GridSpec, path_cost
 
 
@@ -128,7 +128,7 @@ def test_footprint_closes_narrow_gap():
     (np.full((10, 10), np.nan), (0.5, 0.5), (0.8, 0.8), 'exact', 'NaN'),
     (np.zeros((0, 0)), (0.5, 0.5), (0.8, 0.8), 'exact', 'empty'),
     (np.pad(np.ones((10, 1)), ((0, 0), (4, 5))), (0.05, 0.05), (0.95, 0.05), 'exact', 'unreachable below'),
-    (np.pad(np.ones((1, 1)), ((0, 9), (0, 9))), (0.05, 0.05), (0.95, 0.95), 'fixed', 'start is inside an obstacle'),
+    (np.pad(np.ones((8, 8)), ((0, 2), (0, 2))), (0.05, 0.05), (0.95, 0.95), 'fixed', 'start is inside an obstacle'),
     (np.pad(np.ones((1, 1)), ((9, 0), (9, 0))), (0.05, 0.05), (0.95, 0.95), 'exact', 'goal is inside an obstacle'),
 ])
 def test_bad_requests_give_reasons(risk, start, goal, mode, reason):
@@ -149,3 +149,39 @@ def test_inflate_fast_paths_equal_the_2d_maximum_filter():
                 ref = ndimage.maximum_filter(a, footprint=disc(r), mode='constant', cval=0)
                 got = inflate(a, r * 0.05, 0.05)
                 assert got.dtype == ref.dtype and np.array_equal(got, ref), (shape, r, a.dtype)
+
+
+def _corridor(width_cells: int = 60, height_cells: int = 40, res: float = 0.1) -> tuple[np.ndarray, GridSpec]:
+    risk = np.zeros((height_cells, width_cells))
+    risk[[0, -1], :] = 1.0
+    risk[:, [0, -1]] = 1.0
+    return risk, GridSpec(0.0, 0.0, res, width_cells, height_cells)
+
+
+def test_a_start_inside_the_inflation_escapes_to_the_nearest_free_cell():
+    """A leader 0.3 m from an obstacle (inside the 0.5 m inflation) and its own disc marked as an obstacle:
+    the plan starts at the nearest admissible cell instead of failing (loop_250m's box: 35 failed replans)."""
+    risk, grid = _corridor()
+    risk[20, 30:33] = 1.0                                   # a box 0.3 m ahead of the start
+    start = (2.75, 2.05)                                    # cell (20, 27)
+    risk[19:22, 26:29] = 1.0                                # the leader's own disc in the observed memory
+    for mode in ('fixed', 'exact'):
+        plan = plan_on_map(risk, grid, start, (5.0, 2.0), 0.5, mode, 0.1)
+        assert plan.ok, plan.reason
+        first = plan.xy[0]
+        assert 0.0 < np.hypot(first[0] - start[0], first[1] - start[1]) <= 0.5 + 0.45 + 1e-9
+    # without the escape the same request fails: the start cell itself is not admissible
+    assert not plan_fixed(inflate(risk, 0.5, 0.1), (20, 27), (20, 50), 0.1).ok
+
+
+def test_the_start_never_escapes_through_a_thin_wall():
+    """An admissible cell within reach but behind a wall is not an escape; one on the start's side is."""
+    risk = np.zeros((21, 21))
+    risk[:, 14] = 1.0                                        # a wall 0.4 m right of the start (beyond its own disc)
+    admissible = np.zeros((21, 21), bool)
+    admissible[10, 17] = True                                # behind the wall, 0.7 m away
+    assert escape_start(risk, admissible, (10, 10), 0.95, 0.1) == (10, 10)
+    admissible[10, 3] = True                                 # on the start's side, 0.7 m away
+    assert escape_start(risk, admissible, (10, 10), 0.95, 0.1) == (10, 3)
+    admissible[10, 10] = True                                # an admissible start stays
+    assert escape_start(risk, admissible, (10, 10), 0.95, 0.1) == (10, 10)

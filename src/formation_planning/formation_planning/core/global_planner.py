@@ -295,6 +295,47 @@ def world_to_cell(grid: GridSpec, xy: tuple[float, float]) -> tuple[int, int] | 
     return (int(r), int(c)) if bool(inside) else None
 
 
+START_ESCAPE_MARGIN = 0.45   # escape reach beyond the footprint radius [m]
+START_OWN_DISC = 0.3         # raw obstacles this near the start are the robot itself (sim scan radius 0.28 m) [m]
+START_WALL_RISK = 0.9        # a raw cell this risky between the start and its escape cell is a wall [1]
+
+
+def escape_start(risk: np.ndarray, admissible: np.ndarray, start: tuple[int, int], radius: float,
+                 resolution: float) -> tuple[int, int]:
+    """Return the start cell, or the nearest admissible cell within radius [m] if the start is not admissible.
+
+    A leader standing next to an obstacle (the box of loop_250m, a door jamb) lies inside the
+    footprint inflation, and its own disc can be an obstacle in the merged observed memory: the
+    replan then failed with "start is inside an obstacle" again and again (session 4: 35 replans,
+    the formation stuck at the box). The escape cell must be reachable in a straight line without
+    crossing a raw-risk wall cell beyond the robot's own disc (START_OWN_DISC), so a free cell
+    behind a thin wall is never taken. Unchanged if the start is admissible or none qualifies.
+    """
+    if admissible[start]:
+        return start
+    reach = int(np.ceil(radius / resolution))
+    r0, c0 = start
+    rows = np.arange(max(r0 - reach, 0), min(r0 + reach + 1, risk.shape[0]))
+    cols = np.arange(max(c0 - reach, 0), min(c0 + reach + 1, risk.shape[1]))
+    rr, cc = np.meshgrid(rows, cols, indexing='ij')
+    dist = np.hypot(rr - r0, cc - c0) * resolution
+    cand = admissible[rr, cc] & (dist <= radius)
+    if not np.any(cand):
+        return start
+    order = np.argsort(np.where(cand, dist, np.inf), axis=None)
+    own = START_OWN_DISC / resolution
+    for flat in order[:int(np.count_nonzero(cand))]:
+        r, c = int(rr.flat[flat]), int(cc.flat[flat])
+        steps = max(abs(r - r0), abs(c - c0))
+        t = np.linspace(0.0, 1.0, 2 * steps + 1)
+        line_r = np.rint(r0 + t * (r - r0)).astype(int)
+        line_c = np.rint(c0 + t * (c - c0)).astype(int)
+        beyond_own = np.hypot(line_r - r0, line_c - c0) > own
+        if not np.any(beyond_own & (risk[line_r, line_c] >= START_WALL_RISK)):
+            return r, c
+    return start
+
+
 def plan_on_map(risk: np.ndarray, grid: GridSpec, start_xy: tuple[float, float], goal_xy: tuple[float, float],
                 footprint_radius: float, mode: str = 'exact', threshold: float = 0.1,
                 counts: np.ndarray | None = None) -> PlanResult:
@@ -310,6 +351,8 @@ def plan_on_map(risk: np.ndarray, grid: GridSpec, start_xy: tuple[float, float],
     if g is None:
         return PlanResult(False, 'goal is outside the map')
     inflated = inflate(risk, footprint_radius, grid.resolution)
+    admissible = inflated < (threshold if mode == 'fixed' else 1.0)
+    s = escape_start(risk, admissible, s, footprint_radius + START_ESCAPE_MARGIN, grid.resolution)
     if mode == 'exact':
         lv = None if counts is None else inflate(counts, footprint_radius, grid.resolution)
         return plan_min_risk(inflated, s, g, grid, lv)
