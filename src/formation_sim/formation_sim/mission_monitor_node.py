@@ -114,7 +114,10 @@ class MissionMonitor(Node):
             raise ValueError(f'parameter robots: must be 1..5, got {robots}')
         self.robot_ids = [f'robot{i}' for i in range(robots)]
         self.world = load_world(resolve_world_path(str(p('world').value)))
-        goal = p('goal').value
+        try:
+            goal = p('goal').value
+        except ParameterUninitializedException:  # not in the scenario file: the world's goal
+            goal = None
         self.goal = np.asarray(self.world.goal if goal is None or len(goal) == 0 else goal, dtype=float)
         if self.goal.shape != (2,) or not np.all(np.isfinite(self.goal)):
             raise ValueError(f'parameter goal: need [x, y] finite, got {list(goal or [])}')

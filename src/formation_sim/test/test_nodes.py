@@ -317,3 +317,21 @@ def test_lockstep_control_period_holds_sim_for_a_slow_controller(monkeypatch):
         rclpy.shutdown()
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def test_mission_monitor_starts_without_a_goal_parameter_and_rejects_a_bad_one(tmp_path):
+    """No `goal` parameter: the world's goal, the monitor starts and runs (it died at start in session 4's
+    first build: an unset DOUBLE_ARRAY parameter raises); a malformed goal stops it at start with one line."""
+    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
+    proc = subprocess.Popen([sys.executable, '-m', 'formation_sim.mission_monitor_node', '--ros-args', '-p',
+                             'world:=office_door_opens', '-p', f'results_dir:={tmp_path}', '-p', 'figures:=false'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(4.0)
+        assert proc.poll() is None, proc.communicate(timeout=5)
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=10)
+    assert 'not initialized' not in err and 'Traceback' not in err, err[-2000:]
+    bad = run_node('formation_sim.mission_monitor_node', '-p', 'world:=office_door_opens', '-p', 'goal:=[1.0, nan]')
+    assert bad.returncode == 2 and 'parameter goal' in one_line(bad.stderr)
