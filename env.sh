@@ -17,7 +17,7 @@ fi
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 export FASTRTPS_DEFAULT_PROFILES_FILE="$_formation_root/tooling/fastdds_loopback.xml"
 export FASTDDS_DEFAULT_PROFILES_FILE="$FASTRTPS_DEFAULT_PROFILES_FILE"
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-230}"  # above the workspace tests' 1..200 (tests/conftest.py)
 export FORMATION_ROOT="$_formation_root"
 # The real ros2cli when a full Jazzy install provides it; else our subset.
 if ! command -v ros2 >/dev/null 2>&1 || [[ "$(command -v ros2)" == "$_formation_root/tooling/bin/ros2" ]]; then
