@@ -178,10 +178,10 @@ def test_the_start_never_escapes_through_a_thin_wall():
     """An admissible cell within reach but behind a wall is not an escape; one on the start's side is."""
     risk = np.zeros((21, 21))
     risk[:, 14] = 1.0                                        # a wall 0.4 m right of the start (beyond its own disc)
-    admissible = np.zeros((21, 21), bool)
-    admissible[10, 17] = True                                # behind the wall, 0.7 m away
-    assert escape_start(risk, admissible, (10, 10), 0.95, 0.1) == (10, 10)
-    admissible[10, 3] = True                                 # on the start's side, 0.7 m away
-    assert escape_start(risk, admissible, (10, 10), 0.95, 0.1) == (10, 3)
-    admissible[10, 10] = True                                # an admissible start stays
-    assert escape_start(risk, admissible, (10, 10), 0.95, 0.1) == (10, 10)
+    inflated = np.ones((21, 21))                             # admissible: inflated risk < 0.5
+    inflated[10, 17] = 0.0                                   # behind the wall, 0.7 m away
+    assert escape_start(risk, inflated, 0.5, (10, 10), 0.95, 0.1) == (10, 10)
+    inflated[10, 3] = 0.0                                    # on the start's side, 0.7 m away
+    assert escape_start(risk, inflated, 0.5, (10, 10), 0.95, 0.1) == (10, 3)
+    inflated[10, 10] = 0.0                                   # an admissible start stays
+    assert escape_start(risk, inflated, 0.5, (10, 10), 0.95, 0.1) == (10, 10)

@@ -162,7 +162,7 @@ class SimNode(Node):
         # Control barrier: robots whose command for the current control period is still due.
         self._awaiting_cmd: set[int] = set()
         self._cmd_await_since = 0.0
-        self._cmd_since_hold = [False] * count
+        self._commanded: set[int] = set()  # robots that sent a command within the running period
         # Controllers not waited for until they send a command: not started yet, or missed a wait.
         self._silent: set[int] = set(range(count))
         self._control_tick = 0
@@ -213,7 +213,7 @@ class SimNode(Node):
         if index in self._awaiting_cmd:
             self._awaiting_cmd.discard(index)    # answers the period the sim is holding at
         else:
-            self._cmd_since_hold[index] = True   # sent within the running period: counts for its end
+            self._commanded.add(index)           # sent within the running period: counts for its end
         self._silent.discard(index)
         if result != 'ok':
             self.get_logger().warning(f'{robot.name}/cmd_vel {result} (v={msg.linear.x}, w={msg.angular.z})',
@@ -287,8 +287,8 @@ class SimNode(Node):
         if tick == self._control_tick:
             return
         self._control_tick = tick
-        self._awaiting_cmd = {i for i, sent in enumerate(self._cmd_since_hold) if not sent} - self._silent
-        self._cmd_since_hold = [False] * len(self._cmd_since_hold)
+        self._awaiting_cmd = set(range(len(self.sim.robots))) - self._commanded - self._silent
+        self._commanded = set()
         self._cmd_await_since = time.monotonic()
 
     # ------------------------------------------------------------------ publishing

@@ -26,6 +26,7 @@ from enum import IntEnum
 import numpy as np
 
 from formation_control.core import se2
+from formation_control.core.formation_model import unicycle_increment
 
 
 class GuardState(IntEnum):
@@ -175,7 +176,6 @@ def dead_reckon(pose: np.ndarray, command: np.ndarray, age: float) -> np.ndarray
     0.25 s old when the 10 Hz guard uses it, 0.16 m at 0.65 m/s, which a guard that carried
     the scan only into that pose missed (formation_sim, door_opens under load).
     """
-    from formation_control.core.formation_model import unicycle_increment
     if not age > 0.0:
         return np.asarray(pose, dtype=float)
     return se2.compose(pose, unicycle_increment(float(command[0]), float(command[1]), min(age, 1.0)))

@@ -402,7 +402,6 @@ class FormationFilter:
         self.p_rm = np.zeros((self.x.size, stochastic_map.joint_covariance.shape[0]))
         self.map_params = stochastic_map.features.params.astype(float).copy()  # joint: the refined map mean
         self.p_mm = stochastic_map.joint_covariance.astype(float).copy()       # joint: its covariance
-        self._pending_map: tuple[np.ndarray, np.ndarray] | None = None
         self._previous: _Previous | None = None
         self._f_acc = np.eye(self.x.size)
         self._q_acc = np.zeros((self.x.size, self.x.size))
@@ -431,7 +430,6 @@ class FormationFilter:
         t0 = time.perf_counter()
         if len(pairings) == 0:
             return UpdateResult(True, mode='none')
-        self._pending_map = None
         lin = _linearise(self.x, pairings, self.map, self.map_params if self.name == 'joint' else None)
         try:
             if self.name == 'joint':
@@ -448,21 +446,22 @@ class FormationFilter:
         ms = 1e3 * (time.perf_counter() - t0)
         if x_new is None:
             return UpdateResult(False, str(extra), matched=len(pairings), update_ms=ms)
-        p_new, nis, mode, p_rm_new, obs_noise = extra
+        p_new, nis, mode, p_rm_new, obs_noise, map_new = extra
         reason = check_covariance(p_new) or ('' if np.all(np.isfinite(x_new)) else 'state not finite')
         if reason:
             return UpdateResult(False, f'update: {reason}', matched=len(pairings), mode=mode, update_ms=ms)
         self.x, self.p = x_new, p_new
         if p_rm_new is not None:
             self.p_rm = p_rm_new
-        if self._pending_map is not None:
-            self.map_params, self.p_mm = self._pending_map
+        if map_new is not None:
+            self.map_params, self.p_mm = map_new
         self._previous = _Previous(self.x.copy(), pairings, obs_noise)
         self._f_acc = np.eye(self.x.size)
         self._q_acc = np.zeros_like(self.p)
         return UpdateResult(True, '', nis, lin.dof, len(pairings), mode, 1e3 * (time.perf_counter() - t0))
 
-    # -- updates return (x_new, (P_new, nis, mode, P_RM_new, Cov(e⁺, ε_k))) or (None, reason)
+    # -- updates return (x_new, (P_new, nis, mode, P_RM_new, Cov(e⁺, ε_k), (map mean, P_MM) or None))
+    #    or (None, reason)
 
     def _apply(self, dx: np.ndarray) -> np.ndarray:
         x = self.x + dx
@@ -472,7 +471,7 @@ class FormationFilter:
     def _update_plain(self, lin: _Linearisation):
         p_f = self.map.joint_covariance[np.ix_(lin.cols, lin.cols)]
         dx, p_new, nis, obs_noise = plain_update(self.p, lin.nu, lin.h_r, lin.g_f, p_f, lin.r_e)
-        return self._apply(dx), (p_new, nis, 'plain', None, obs_noise)
+        return self._apply(dx), (p_new, nis, 'plain', None, obs_noise, None)
 
     def _update_md(self, lin: _Linearisation):
         prev = self._previous
@@ -482,7 +481,7 @@ class FormationFilter:
                                       self._f_acc, self._q_acc, pm[np.ix_(lin.cols, lin.cols)],
                                       pm[np.ix_(lin.cols, lin1.cols)], pm[np.ix_(lin1.cols, lin1.cols)],
                                       lin1.r_e, self.md_variant, prev.obs_noise)
-        return self._apply(dx), (p_new, nis, 'differenced', None, obs_noise)
+        return self._apply(dx), (p_new, nis, 'differenced', None, obs_noise, None)
 
     def _update_schmidt(self, lin: _Linearisation):
         pm = self.map.joint_covariance
@@ -499,8 +498,7 @@ class FormationFilter:
                  + k @ lin.r_e @ k.T)
         p_new = 0.5 * (p_new + p_new.T)
         p_rm_new = a @ self.p_rm + b @ pm[lin.cols, :]
-        return self._apply(k @ lin.nu), (p_new, nis, 'consider', p_rm_new, None)
-
+        return self._apply(k @ lin.nu), (p_new, nis, 'consider', p_rm_new, None, None)
 
     def _update_joint(self, lin: _Linearisation):
         n, m = self.x.size, self.p_mm.shape[0]
@@ -520,8 +518,8 @@ class FormationFilter:
         reason = check_covariance(p_new[n:, n:])
         if reason:
             return None, f'joint map covariance: {reason}'
-        self._pending_map = (self.map_params + dz[n:].reshape(-1, 2), p_new[n:, n:])
-        return self._apply(dz[:n]), (p_new[:n, :n], nis, 'joint', p_new[:n, n:], None)
+        map_new = (self.map_params + dz[n:].reshape(-1, 2), p_new[n:, n:])
+        return self._apply(dz[:n]), (p_new[:n, :n], nis, 'joint', p_new[:n, n:], None, map_new)
 
 
 def nees(x_true: np.ndarray, x_est: np.ndarray, p: np.ndarray) -> float:

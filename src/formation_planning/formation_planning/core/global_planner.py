@@ -300,9 +300,10 @@ START_OWN_DISC = 0.3         # raw obstacles this near the start are the robot i
 START_WALL_RISK = 0.9        # a raw cell this risky between the start and its escape cell is a wall [1]
 
 
-def escape_start(risk: np.ndarray, admissible: np.ndarray, start: tuple[int, int], radius: float,
+def escape_start(risk: np.ndarray, inflated: np.ndarray, limit: float, start: tuple[int, int], radius: float,
                  resolution: float) -> tuple[int, int]:
-    """Return the start cell, or the nearest admissible cell within radius [m] if the start is not admissible.
+    """Return the start cell, or the nearest admissible cell (inflated risk < limit) within radius [m] if the
+    start is not admissible.
 
     A leader standing next to an obstacle (the box of loop_250m, a door jamb) lies inside the
     footprint inflation, and its own disc can be an obstacle in the merged observed memory: the
@@ -311,7 +312,7 @@ def escape_start(risk: np.ndarray, admissible: np.ndarray, start: tuple[int, int
     crossing a raw-risk wall cell beyond the robot's own disc (START_OWN_DISC), so a free cell
     behind a thin wall is never taken. Unchanged if the start is admissible or none qualifies.
     """
-    if admissible[start]:
+    if inflated[start] < limit:
         return start
     reach = int(np.ceil(radius / resolution))
     r0, c0 = start
@@ -319,7 +320,7 @@ def escape_start(risk: np.ndarray, admissible: np.ndarray, start: tuple[int, int
     cols = np.arange(max(c0 - reach, 0), min(c0 + reach + 1, risk.shape[1]))
     rr, cc = np.meshgrid(rows, cols, indexing='ij')
     dist = np.hypot(rr - r0, cc - c0) * resolution
-    cand = admissible[rr, cc] & (dist <= radius)
+    cand = (inflated[rr, cc] < limit) & (dist <= radius)
     if not np.any(cand):
         return start
     order = np.argsort(np.where(cand, dist, np.inf), axis=None)
@@ -351,8 +352,9 @@ def plan_on_map(risk: np.ndarray, grid: GridSpec, start_xy: tuple[float, float],
     if g is None:
         return PlanResult(False, 'goal is outside the map')
     inflated = inflate(risk, footprint_radius, grid.resolution)
-    admissible = inflated < (threshold if mode == 'fixed' else 1.0)
-    s = escape_start(risk, admissible, s, footprint_radius + START_ESCAPE_MARGIN, grid.resolution)
+    # admissible: below the fixed threshold, or (exact, stepwise) anything short of a certain obstacle
+    s = escape_start(risk, inflated, threshold if mode == 'fixed' else 1.0, s,
+                     footprint_radius + START_ESCAPE_MARGIN, grid.resolution)
     if mode == 'exact':
         lv = None if counts is None else inflate(counts, footprint_radius, grid.resolution)
         return plan_min_risk(inflated, s, g, grid, lv)
