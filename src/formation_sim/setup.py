@@ -36,6 +36,7 @@ setup(
             'mission_monitor = formation_sim.mission_monitor_node:main',
             'recorder = formation_sim.recorder_node:main',
             'live_view = formation_sim.live_view_node:main',
+            'map_draws = formation_sim.map_draws:main',
         ],
     },
 )

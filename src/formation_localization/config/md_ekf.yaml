@@ -15,9 +15,14 @@ md_ekf:
     gather_deadline: 0.3                 # [s]
     max_future: 0.5                      # [s]
     diagnostics_period: 1.0              # [s]
-    # Range offset common to all beams of one scan (the SICK's systematic error), per sensor: the
-    # observers' range_bias_sigma. Features of one scan then get their cross-covariances (README).
+    # Range offset common to all beams of one scan (the SICK's systematic error), per sensor: with
+    # sigma > 0 (= the observers' range_bias_sigma, 0.015/sqrt(3) m) features of one scan get their
+    # cross-covariances. Off (0): each feature keeps the offset in its own covariance (observer) but
+    # the leader treats features as independent. The cross-covariances make the difference of two
+    # walls of one scan sub-millimetre precise, and the filters' linearised map bookkeeping is not
+    # that good: over 13 map draws replayed on one recording (README, "Live consistency") md_ekf
+    # was at or below the NEES upper bound on 20-96 % of steps with them, 55-97 % without.
     range_bias_sensors: [scan]
-    range_bias_sigma: [0.008660254037844387]   # [m] = 0.015/sqrt(3)
+    range_bias_sigma: [0.0]              # [m]
     update_with_corners: false           # corners are paired and fused, not used in the update (README)
     stale_after: 1.0                     # [s] diagnostics name a robot whose observations are older

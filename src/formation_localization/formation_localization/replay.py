@@ -191,13 +191,31 @@ def summarise(samples: list[dict], dim: int) -> dict:
             'heading_rmse_rad': float(math.sqrt(np.mean([s['head_err2'] for s in samples])))}
 
 
+def with_map_params(stochastic_map, map_params: np.ndarray | None):
+    """Return ``stochastic_map`` with its feature estimate replaced by ``map_params`` (n, 2); ValueError on a shape mismatch."""
+    if map_params is None:
+        return stochastic_map
+    from formation_localization.core.features import StochasticMap
+    fs = stochastic_map.features
+    params = np.asarray(map_params, dtype=float)
+    if params.shape != fs.params.shape:
+        raise ValueError(f'map_params has shape {params.shape}, the recorded map {fs.params.shape}')
+    return StochasticMap(FeatureSet(fs.types, params.copy(), fs.covariances, fs.endpoints, fs.ids),
+                         stochastic_map.joint_covariance)
+
+
 def _keep_features(fs: FeatureSet, keep: np.ndarray) -> FeatureSet:
     return FeatureSet(fs.types[keep], fs.params[keep], fs.covariances[keep], fs.endpoints[keep], fs.ids[keep])
 
 
 def replay(rec: Recording, config: PipelineConfig, drop_corners: bool = False,
-           sensors: set[str] | None = None) -> tuple[list[dict], LeaderPipeline]:
-    """Run one filter over the recording; return the scored steps and the pipeline (rejections)."""
+           sensors: set[str] | None = None, map_params: np.ndarray | None = None) -> tuple[list[dict], LeaderPipeline]:
+    """Run one filter over the recording; return the scored steps and the pipeline (rejections).
+
+    ``map_params`` (n, 2), optional: replaces the recorded map's feature estimate (its covariance is
+    kept), e.g. another draw of the same prior map (formation_sim's ``map_draws``): the recorded
+    observations come from the true world, so every draw is a valid Monte Carlo run of the map error.
+    """
     from formation_localization.conversions import stochastic_map_from_msg
 
     pipe = LeaderPipeline(config)
@@ -222,7 +240,7 @@ def replay(rec: Recording, config: PipelineConfig, drop_corners: bool = False,
             now = payload if payload > 0 else None
         elif kind == 'map':
             try:
-                pipe.set_map(stochastic_map_from_msg(payload))  # a rejection is counted by the pipeline
+                pipe.set_map(with_map_params(stochastic_map_from_msg(payload), map_params))
             except (InputError, ValueError):
                 pipe.reject('bad_map')
         elif kind == 'odom':

@@ -62,3 +62,21 @@ def test_replay_scores_the_recorded_state_like_the_monitor(recording):
     assert live['steps'] == 0  # the fixture has no /formation/state: only inputs and ground truth
     t, poses = recording.truth['robot0']
     assert np.all(np.diff(t) > 0) and poses.shape[1] == 3
+
+
+def test_map_params_override_keeps_the_covariance_and_checks_the_shape(recording):
+    from formation_localization.conversions import stochastic_map_from_msg
+    msg = next(e[3] for e in recording.events if e[1] == 'map')
+    recorded = stochastic_map_from_msg(msg)
+    config = _config(recording)
+    same, _ = replay.replay(recording, config, map_params=recorded.features.params)
+    plain, _ = replay.replay(recording, config)
+    assert [s['nees'] for s in same] == [s['nees'] for s in plain]
+    moved = recorded.features.params + np.array([0.05, 0.0])  # every feature 5 cm further in rho/x
+    shifted = replay.with_map_params(recorded, moved)
+    np.testing.assert_array_equal(shifted.joint_covariance, recorded.joint_covariance)
+    np.testing.assert_array_equal(shifted.features.params, moved)
+    other, _ = replay.replay(recording, config, map_params=moved)
+    assert [s['nees'] for s in other] != [s['nees'] for s in plain]
+    with pytest.raises(ValueError, match='map_params has shape'):
+        replay.with_map_params(recorded, recorded.features.params[:-1])
