@@ -24,5 +24,8 @@ md_ekf:
     # was at or below the NEES upper bound on 20-96 % of steps with them, 55-97 % without.
     range_bias_sensors: [scan]
     range_bias_sigma: [0.0]              # [m]
+    # A map feature pairs at most once per robot (default) or per scan (each laser of a follower):
+    # per scan pairs both lasers' views of a wall, JCBB 4-7x faster, but less consistent (README).
+    pair_once_per: robot
     update_with_corners: false           # corners are paired and fused, not used in the update (README)
     stale_after: 1.0                     # [s] diagnostics name a robot whose observations are older

@@ -52,8 +52,9 @@ DEFAULTS = {
     'max_future': 0.5,
     'diagnostics_period': 1.0,
     'range_bias_sensors': ['scan'],
-    'range_bias_sigma': [0.008660254037844387],
+    'range_bias_sigma': [0.0],
     'update_with_corners': False,
+    'pair_once_per': 'robot',
     'stale_after': 1.0,
     'checkpoint_file': '',
     'checkpoint_period': 1.0,
@@ -74,6 +75,7 @@ DESCRIPTIONS = {
     'diagnostics_period': 'period of /diagnostics [s]',
     'range_bias_sensors': 'sensors (observation message sensor field) whose scans share one range offset',
     'range_bias_sigma': '1 sigma of that offset per listed sensor, = the observers\' range_bias_sigma [m]',
+    'pair_once_per': "a map feature pairs at most once per 'robot' or per 'scan' (one laser of one robot)",
     'update_with_corners': 'also update with corner observations (they are functions of two lines of the same scan)',
     'stale_after': 'report a robot as stale when its newest observation is older than this [s]',
     'checkpoint_file': "write the filter state here; a (re)started node resumes from it ('' = off)",
@@ -114,6 +116,8 @@ class MdEkfNode(Node):
         if len(bias_sensors) != len(bias_sigma) or any(not np.isfinite(v) or v < 0 for v in bias_sigma):
             raise ValueError('parameters range_bias_sensors / range_bias_sigma: need equally many names and '
                              'finite non-negative values')
+        if p['pair_once_per'] not in ('robot', 'scan'):
+            raise ValueError(f'parameter pair_once_per: {p["pair_once_per"]!r} is not robot or scan')
         if not float(p['stale_after']) > 0:
             raise ValueError('parameter stale_after: must be > 0')
         x0, _ = fm.leader_centric_from_absolute(poses.reshape(m, 3))
@@ -124,6 +128,7 @@ class MdEkfNode(Node):
             jc_probability=float(p['jc_probability']), gather_window=float(p['gather_window']),
             gather_deadline=float(p['gather_deadline']), max_future=float(p['max_future']),
             range_bias_sigma=dict(zip(bias_sensors, bias_sigma)), update_with_corners=bool(p['update_with_corners']),
+            pair_once_per=str(p['pair_once_per']),
             stale_after=float(p['stale_after'])))
         self.md_variant = p['md_variant']
         self.filter_name = p['filter']

@@ -298,6 +298,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
                     help='sensor=sigma,... common range offset per sensor (default: the params file\'s); "none" = off')
     ap.add_argument('--corners-in-update', choices=('true', 'false'), default=None,
                     help='use corner observations in the update (default: the params file\'s)')
+    ap.add_argument('--pair-once-per', choices=('robot', 'scan'), default=None,
+                    help='a map feature pairs once per robot or per scan (default: the params file\'s)')
     ap.add_argument('--sensors', default='', help='diagnosis: only observations of these sensors (e.g. scan)')
     ap.add_argument('--odom-sigma-fixed', default=None, help='x,y,yaw per cycle (default: the params file\'s)')
     ap.add_argument('--odom-sigma-rate', default=None, help='x,y,yaw per unit travelled (default: the params file\'s)')
@@ -337,6 +339,10 @@ def _config_from_args(args: argparse.Namespace, rec: Recording) -> tuple[Pipelin
         kw['update_with_corners'] = bool(params['update_with_corners'])
     if args.corners_in_update is not None:
         kw['update_with_corners'] = args.corners_in_update == 'true'
+    if 'pair_once_per' in params:
+        kw['pair_once_per'] = str(params['pair_once_per'])
+    if args.pair_once_per is not None:
+        kw['pair_once_per'] = args.pair_once_per
     if 'md_variant' in params:
         kw['md_variant'] = str(params['md_variant'])
     if args.md_variant is not None:

@@ -105,3 +105,26 @@ def test_jcbb_rejects_a_jointly_incompatible_set_that_passes_individually():
     assert np.unique(cand.obs).size == 2  # both individually compatible
     res = jcbb(cand, obs, p_r, stochastic_map)
     assert res.matched == 1
+
+
+def test_a_feature_pairs_once_per_robot_or_once_per_scan():
+    """Two lasers of one robot see the same walls: per robot only one view pairs, per scan both do."""
+    rng = np.random.default_rng(5)
+    stochastic_map = sc.synthetic_corridor_map(length=20.0, seed=1)
+    x = sc.formation_trajectory(1, 10).states[5]
+    p_r = np.diag([0.02 ** 2, 0.02 ** 2, 0.002 ** 2])
+    first, second = sc.observe(x, stochastic_map.features, rng)[0], sc.observe(x, stochastic_map.features, rng)[0]
+    both = FeatureSet(np.r_[first.types, second.types], np.r_[first.params, second.params],
+                      np.r_[first.covariances, second.covariances], np.r_[first.endpoints, second.endpoints],
+                      np.r_[first.ids, second.ids])
+    obs = stack_observations([both])
+    n = len(first)
+    scan = np.r_[np.zeros(n, int), np.ones(n, int)]
+    per_robot = associate(x, p_r, stochastic_map, obs)
+    per_scan = associate(x, p_r, stochastic_map, obs, scan=scan)
+    assert per_scan.matched == 2 * n and not per_scan.truncated
+    np.testing.assert_array_equal(per_scan.pairing, both.ids)
+    assert per_robot.matched == n  # each feature once: one of the two views stays unpaired
+    paired = per_robot.pairing[per_robot.pairing >= 0]
+    assert np.unique(paired).size == paired.size and set(paired) == set(first.ids)
+    assert per_scan.nodes < per_robot.nodes  # no branching over which view of a wall to keep

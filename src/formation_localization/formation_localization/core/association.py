@@ -211,8 +211,13 @@ def joint_nis(cand: Candidates, chosen: np.ndarray, s_all: np.ndarray) -> float:
 
 
 def jcbb(cand: Candidates, obs: Observations, p_r: np.ndarray, stochastic_map: StochasticMap,
-         probability: float = JC_PROBABILITY, max_nodes: int = MAX_NODES) -> AssociationResult:
-    """Return the largest jointly compatible hypothesis (lowest joint NIS among equals)."""
+         probability: float = JC_PROBABILITY, max_nodes: int = MAX_NODES,
+         scan: np.ndarray | None = None) -> AssociationResult:
+    """Return the largest jointly compatible hypothesis (lowest joint NIS among equals).
+
+    A map feature pairs at most once per scan: ``scan`` (N,) names each observation's scan (one
+    robot's laser at one time); default one scan per robot.
+    """
     n_obs = len(obs)
     pairing = np.full(n_obs, -1, dtype=int)
     if cand.obs.size == 0:
@@ -222,8 +227,8 @@ def jcbb(cand: Candidates, obs: Observations, p_r: np.ndarray, stochastic_map: S
     per_obs = [np.nonzero(cand.obs == o)[0] for o in order]
     n_levels = len(order)
     gates = chi2.ppf(probability, 2 * np.arange(1, n_levels + 2))
-    robots = obs.robot
-    keys = [(int(robots[cand.obs[c]]), int(cand.feat[c])) for c in range(cand.obs.size)]
+    scans = obs.robot if scan is None else np.asarray(scan)
+    keys = [(int(scans[cand.obs[c]]), int(cand.feat[c])) for c in range(cand.obs.size)]
     # Fast exact path: one candidate per observation, no feature twice for a robot, and the whole
     # hypothesis jointly compatible: it is the unique hypothesis with the maximum pairing count.
     if all(p.size == 1 for p in per_obs) and len(set(keys)) == len(keys):
@@ -319,7 +324,7 @@ def _extend(cand: Candidates, hyp: list[int], c: int, state: _JointState, s_all:
 
 def associate(x_r: np.ndarray, p_r: np.ndarray, stochastic_map: StochasticMap, obs: Observations,
               ic_probability: float = IC_PROBABILITY, jc_probability: float = JC_PROBABILITY,
-              max_nodes: int = MAX_NODES) -> AssociationResult:
-    """Return the JCBB pairing of all robots' observations with the map."""
+              max_nodes: int = MAX_NODES, scan: np.ndarray | None = None) -> AssociationResult:
+    """Return the JCBB pairing of all robots' observations with the map (``scan``: see ``jcbb``)."""
     cand = individual_compatibility(x_r, p_r, stochastic_map, obs, ic_probability)
-    return jcbb(cand, obs, p_r, stochastic_map, jc_probability, max_nodes)
+    return jcbb(cand, obs, p_r, stochastic_map, jc_probability, max_nodes, scan)

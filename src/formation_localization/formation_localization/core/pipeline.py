@@ -56,6 +56,9 @@ class PipelineConfig:
     # 1 sigma of the range offset common to one scan, per sensor (observation message ``sensor``) [m];
     # must equal the observers' range_bias_sigma. Sensors not listed: no common offset.
     range_bias_sigma: dict = field(default_factory=dict)
+    # A map feature pairs at most once per 'robot' or per 'scan' (one laser of one robot): with
+    # 'robot' the second laser's view of a wall stays unpaired and JCBB branches over which one.
+    pair_once_per: str = 'robot'
     # Corners are intersections of two lines of the same message: paired and fused, but only
     # used in the filter update when this is true (they would count their lines' noise twice).
     update_with_corners: bool = False
@@ -308,7 +311,8 @@ class LeaderPipeline:
         times['predict'] = 1e3 * (time.perf_counter() - t1)
         t2 = time.perf_counter()
         assoc = associate(self.filter.x, self.filter.p, self.map, obs,
-                          self.config.ic_probability, self.config.jc_probability)
+                          self.config.ic_probability, self.config.jc_probability,
+                          scan=group if self.config.pair_once_per == 'scan' else None)
         times['associate'] = 1e3 * (time.perf_counter() - t2)
         t3 = time.perf_counter()
         used = assoc.pairing
