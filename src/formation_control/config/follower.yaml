@@ -12,6 +12,13 @@
     laser_x: 0.0              # laser position ahead of base_link [m]
     robot_filter_margin: 0.15 # scan points this close to a teammate's footprint are the teammate [m]
     state_topic: /formation/state
+    path_topic: /planning/local_path   # the leader's local path, for give-way; empty: none
+    # Give way to the leader's path ahead (core/give_way.py): pushed off it within the clearance
+    give_way_clearance: 1.0   # [m]; 0 = off (2 x robot_radius + 0.2)
+    give_way_lookahead: 3.0   # length of the leader's path ahead kept free [m]
+    k_give_way: 1.5           # [N/m]
+    f_give_way_max: 1.5       # [N] (above f_slot_max: it wins over the slot)
+    give_way_path_timeout: 2.0  # a local path older than this is ignored [s]
     scan_topic: ''            # empty: /<robot_id>/scan
     cmd_vel_topic: ''         # empty: /<robot_id>/cmd_vel
     # Spring-damper gains (README "Model and gains")

@@ -15,18 +15,20 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from formation_msgs.msg import FormationState
 from geometry_msgs.msg import Twist
+from nav_msgs.msg import Path
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
+from formation_control.core.give_way import give_way_force, path_ahead
 from formation_control.core.safety import (GuardState, carry_points, dead_reckon, disc_outline, guard_command,
-                                           scan_geometry_ok, scan_to_points, teammate_sigma)
+                                           scan_geometry_ok, scan_to_points, teammate_sigma, without_teammates)
 from formation_control.core.spring_damper import Formation, MovingMemory, cap_norm, follower_step, moving_points
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, SCAN_QOS,
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
-                                          declare_controller_params, declare_formation_frame, diagnostic_array, run,
-                                          stamp_seconds, twist)
+                                          declare_controller_params, declare_formation_frame, diagnostic_array,
+                                          path_xy, run, stamp_seconds, twist)
 
 SIGHT_MEMORY = 2.0  # scans of the last this many seconds feed the follower's sight tests [s]
 TEAMMATE_LOOKAHEAD = 0.6  # the guard also sees each teammate where its velocity takes it in this time [s]
@@ -34,6 +36,15 @@ POSE_HISTORY = 100  # own poses of recent states, to pose a scan at its stamp [1
 SCAN_HISTORY = 20  # scans kept for moving-obstacle differencing [1]
 VELOCITY_FILTER = 0.5  # weight of the newest finite-difference velocity [1]
 MAX_ESTIMATED_SPEED = 1.5  # bound of a finite-difference robot speed [m/s] (2x the Pioneer limit)
+# Give way to the leader's path ahead (core.give_way): (key, parameter, default, description).
+GIVE_WAY_PARAMS = (
+    ('clearance', 'give_way_clearance', 1.0, "a follower closer than this to the leader's path ahead is pushed off "
+                                             'it [m]; 0 = off (2 x robot_radius + 0.2)'),
+    ('lookahead', 'give_way_lookahead', 3.0, "length of the leader's path ahead that is kept free [m]"),
+    ('gain', 'k_give_way', 1.5, 'give-way spring gain [N/m]'),
+    ('force_max', 'f_give_way_max', 1.5, 'cap of the give-way force [N] (above f_slot_max: it wins over the slot)'),
+    ('path_timeout', 'give_way_path_timeout', 2.0, 'a local path older than this (node clock) is not given way to [s]'),
+)
 
 
 class FollowerNode(Node):
@@ -54,6 +65,14 @@ class FollowerNode(Node):
         self._laser_x = float(declare(self, 'laser_x', 0.0, 'laser position ahead of base_link [m]'))
         self._robot_margin = float(declare(self, 'robot_filter_margin', 0.15,
                                            'scan points this close to a teammate footprint are the teammate [m]'))
+        self._give_way = {}
+        for key, name, default, description in GIVE_WAY_PARAMS:
+            value = float(declare(self, name, default, description))
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ConfigError(f'parameter {name} must be finite and >= 0, got {value}')
+            self._give_way[key] = value
+        path_topic = str(declare(self, 'path_topic', '/planning/local_path',
+                                 "the leader's local path (nav_msgs/Path, map frame); empty: no give-way"))
         state_topic = str(declare(self, 'state_topic', '/formation/state', 'formation state topic'))
         scan_topic = str(declare(self, 'scan_topic', '', 'scan topic; empty: /<robot_id>/scan'))
         cmd_topic = str(declare(self, 'cmd_vel_topic', '', 'command topic; empty: /<robot_id>/cmd_vel'))
@@ -76,6 +95,8 @@ class FollowerNode(Node):
         self._pose_hist: deque = deque(maxlen=POSE_HISTORY)  # (state stamp, own pose (3,))
         self._scans: deque = deque(maxlen=SCAN_HISTORY)  # (stamp, own pose or None, points (k,2))
         self._scan_rx = -np.inf
+        self._path = None             # the leader's local path (k,2), map frame
+        self._path_rx = -np.inf
         self._cmd = np.zeros(2)
         self._u = np.zeros(2)
         self._blend = 1.0
@@ -84,7 +105,8 @@ class FollowerNode(Node):
             'states_received', 'states_accepted', 'rejected_malformed', 'rejected_nonfinite',
             'rejected_covariance_not_spd', 'rejected_missing_robot_id', 'stopped_missing', 'stopped_stale',
             'stopped_rejected', 'stopped_scan', 'commands', 'clamped', 'guard_slow', 'guard_stop',
-            'scans_received', 'scans_rejected', 'stale_events')}
+            'scans_received', 'scans_rejected', 'stale_events', 'paths_received', 'paths_rejected',
+            'give_way_ticks')}
         self._stop_reason = 'missing'
         self._was_stopped = True
 
@@ -92,6 +114,8 @@ class FollowerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.create_subscription(FormationState, state_topic, self._on_state, STATE_QOS)
         self.create_subscription(LaserScan, scan_topic or f'/{self._robot_id}/scan', self._on_scan, SCAN_QOS)
+        if path_topic:
+            self.create_subscription(Path, path_topic, self._on_path, STATE_QOS)
         self.create_timer(self._dt, self._on_control_tick)
         self.create_timer(DIAGNOSTICS_PERIOD, self._on_diagnostics_tick)
 
@@ -143,6 +167,30 @@ class FollowerNode(Node):
         if not self._pose_hist or self._pose_hist[-1][0] < self._state_stamp:
             self._pose_hist.append((self._state_stamp, own.copy()))
 
+    def _on_path(self, msg: Path) -> None:
+        """Keep the leader's local path (map frame, finite points) for give-way; reject others."""
+        self._counters['paths_received'] += 1
+        xy = path_xy(msg)
+        if xy is None:
+            self._counters['paths_rejected'] += 1
+            self.get_logger().warn(f'path rejected (frame "{msg.header.frame_id}" or non-finite points)',
+                                   throttle_duration_sec=WARN_THROTTLE)
+            return
+        self._path = xy if xy.shape[0] else None
+        self._path_rx = self._now()
+
+    def _give_way_force(self, poses: np.ndarray, index: int, now: float) -> np.ndarray | None:
+        """Return the push off the leader's path ahead (core.give_way), None when there is none."""
+        g = self._give_way
+        if self._path is None or g['clearance'] <= 0.0 or now - self._path_rx > g['path_timeout']:
+            return None
+        force = give_way_force(poses[index, :2], path_ahead(self._path, poses[0, :2], g['lookahead']),
+                               g['clearance'], g['gain'], g['force_max'])
+        if not np.any(force):
+            return None
+        self._counters['give_way_ticks'] += 1
+        return force
+
     def _on_scan(self, msg: LaserScan) -> None:
         """Keep the scan as points in base_link, with this robot's pose at the time."""
         self._counters['scans_received'] += 1
@@ -159,7 +207,7 @@ class FollowerNode(Node):
             index = self._state.robot_ids.index(self._robot_id)
             own = self._state.poses[index].copy()
             # Teammates leave the scan now (their returns would be differenced as moving points later).
-            pts = self._without_teammates(pts, self._state.poses, index)
+            pts = self._drop_teammates(pts, self._state, index)
         self._scans.append((stamp_seconds(msg.header.stamp), own, pts))
         self._scan_rx = self._now()
 
@@ -198,7 +246,7 @@ class FollowerNode(Node):
         stamp, pose_then, points = self._scans[-1]
         pose_then = self._pose_at(stamp, pose_then)
         # The scan is up to a SICK period old: carry it into the current pose (guard and forces use it now).
-        points = self._without_teammates(carry_points(points, pose_then, state.poses[index]), state.poses, index)
+        points = self._drop_teammates(carry_points(points, pose_then, state.poses[index]), state, index)
         # The guard sees the scan (teammate returns dropped) plus the teammates' full discs from the state.
         # Each teammate also where it will be in TEAMMATE_LOOKAHEAD s (the guard of one robot alone, for a
         # static obstacle, let two followers driving at each other collide in formation_sim).
@@ -225,7 +273,7 @@ class FollowerNode(Node):
         v, w, clamped, self._u, self._blend = follower_step(
             index, state.poses, self._velocities, self._frame_omega, self._shape, column, points,
             self._cmd, self._u, self._blend, self._dt, self._params, moving, self._frame, self._trail.track(),
-            np.concatenate([points, sight]))
+            np.concatenate([points, sight]), self._give_way_force(state.poses, index, now))
         v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard)
         # Last line of defence: whatever the controller returned, never publish beyond the limits.
         v_safe = float(np.clip(v, -self._params.v_reverse_max, self._params.v_max))
@@ -254,15 +302,11 @@ class FollowerNode(Node):
                     out.append(carry_points(pts[::2], pose_then, pose_now))
         return np.concatenate(out)
 
-    def _without_teammates(self, points: np.ndarray, poses: np.ndarray, index: int) -> np.ndarray:
-        """Drop scan points on teammates' footprints (they repel through the state, not twice)."""
-        if points.shape[0] == 0 or poses.shape[0] < 2:
-            return points
-        others = np.delete(poses, index, axis=0)
-        rel = se2.relative(poses[index], others)[:, :2]
-        d2 = np.sum((points[:, None, :] - rel[None, :, :]) ** 2, axis=2)
-        near = np.any(d2 < (self._params.robot_radius + self._robot_margin) ** 2, axis=1)
-        return points[~near]
+    def _drop_teammates(self, points: np.ndarray, state, index: int) -> np.ndarray:
+        """Drop scan points on teammates (radius + max(margin, 2 sigma)): they repel through the state, not twice."""
+        sigma = teammate_sigma(state.covariance, state.relative, index)
+        radius = self._params.robot_radius + np.maximum(sigma, self._robot_margin)
+        return without_teammates(points, state.poses[index], np.delete(state.poses, index, axis=0), radius)
 
     def _pose_at(self, stamp: float, fallback: np.ndarray | None) -> np.ndarray | None:
         """Return this robot's pose at a scan's stamp from the recent states (fallback if none)."""

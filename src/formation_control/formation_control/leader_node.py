@@ -24,16 +24,17 @@ from sensor_msgs.msg import LaserScan
 from formation_control.core import se2
 from formation_control.core.leader_strategy import LeaderParams, carrot_point, leader_step
 from formation_control.core.safety import (GuardState, carry_points, dead_reckon, disc_outline, guard_command,
-                                           scan_geometry_ok, scan_to_points, teammate_sigma)
+                                           scan_geometry_ok, scan_to_points, teammate_sigma, without_teammates)
 from formation_control.core.spring_damper import Formation, MovingMemory, admissible_shape_error, moving_points
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, PLAN_QOS, SCAN_QOS,
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
                                           declare_controller_params, declare_formation_frame, diagnostic_array, run,
-                                          stamp_seconds, twist)
+                                          path_xy, stamp_seconds, twist)
 
 POSE_HISTORY = 100  # own poses of recent states, to pose a scan at its stamp [1]
 SCAN_HISTORY = 20  # scans kept for moving-obstacle differencing [1]
+TEAMMATE_MARGIN = 0.15  # scan points within robot_radius + max(this, 2 sigma) of a follower are the follower [m]
 
 
 class LeaderNode(Node):
@@ -129,8 +130,8 @@ class LeaderNode(Node):
     def _on_path(self, msg: Path) -> None:
         """Keep the local path (map frame, finite points); an empty path stops the leader."""
         self._counters['paths_received'] += 1
-        xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=float).reshape(-1, 2)
-        if msg.header.frame_id not in ('map', '') or not np.all(np.isfinite(xy)):
+        xy = path_xy(msg)
+        if xy is None:
             self._counters['paths_rejected'] += 1
             self.get_logger().warn(f'path rejected (frame "{msg.header.frame_id}" or non-finite points)',
                                    throttle_duration_sec=WARN_THROTTLE)
@@ -245,7 +246,8 @@ class LeaderNode(Node):
         mates = se2.relative(own_now, state.poses[1:])[:, :2]
         mate_radius = self._params.robot_radius + teammate_sigma(state.covariance, state.relative, 0)
         guard_points = np.concatenate([carry_points(points, state.poses[0], own_now), disc_outline(mates, mate_radius)])
-        points = self._without_teammates(points, state.poses)
+        points = without_teammates(points, state.poses[0], state.poses[1:],
+                                   np.maximum(mate_radius, self._params.robot_radius + TEAMMATE_MARGIN))
         moving = self._moving_mask(points, stamp, state.poses[0])
         pts3 = np.zeros((points.shape[0], 3))
         pts3[:, :2] = points
@@ -289,13 +291,6 @@ class LeaderNode(Node):
         if self._path is not None and self._state is not None:
             msg.distance_to_goal = float(np.hypot(*(self._path[-1] - self._state.poses[0, :2])))
         self._status_pub.publish(msg)
-
-    def _without_teammates(self, points: np.ndarray, poses: np.ndarray) -> np.ndarray:
-        if points.shape[0] == 0 or poses.shape[0] < 2:
-            return points
-        rel = se2.relative(poses[0], poses[1:])[:, :2]
-        d2 = np.sum((points[:, None, :] - rel[None, :, :]) ** 2, axis=2)
-        return points[~np.any(d2 < (self._params.robot_radius + 0.15) ** 2, axis=1)]
 
     def _pose_at(self, stamp: float, fallback: np.ndarray | None) -> np.ndarray | None:
         """Return this robot's pose at a scan's stamp from the recent states (fallback if none)."""

@@ -116,6 +116,14 @@ def stamp_seconds(stamp: Any) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
+def path_xy(msg: Any) -> np.ndarray | None:
+    """Return a nav_msgs/Path's points (k,2) in the map frame, or None if its frame is not map or a point is not finite."""
+    xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=float).reshape(-1, 2)
+    if msg.header.frame_id not in ('map', '') or not np.all(np.isfinite(xy)):
+        return None
+    return xy
+
+
 def finite_xy(points: np.ndarray) -> np.ndarray:
     """Return the finite rows of (k,2)."""
     return points[np.all(np.isfinite(points), axis=1)]

@@ -27,6 +27,9 @@ def _declared(module: str) -> dict:
         except (ValueError, SyntaxError):
             own[name] = None  # a default taken from a dataclass: compared through the dataclass below
     own.update({k: v[0] for k, v in SHARED.items()})
+    if module == 'follower_node':  # declared in a loop over the table
+        from formation_control.follower_node import GIVE_WAY_PARAMS
+        own.update({name: default for _, name, default, _ in GIVE_WAY_PARAMS})
     return own
 
 

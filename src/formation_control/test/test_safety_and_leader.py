@@ -215,3 +215,13 @@ def test_dead_reckon_carries_the_state_pose_by_the_held_command():
     # a wall 0.5 m ahead of the 0.25 s old pose is 0.34 m ahead of the robot driving 0.65 m/s
     now = safety.dead_reckon(np.zeros(3), np.array([0.65, 0.0]), 0.25)
     assert np.allclose(safety.carry_points(np.array([[0.5, 0.0]]), np.zeros(3), now), [[0.5 - 0.1625, 0.0]])
+
+
+def test_without_teammates_drops_returns_within_each_teammates_radius():
+    from formation_control.core.safety import without_teammates
+    pose = np.array([1.0, 2.0, np.pi / 2])  # facing +y
+    mates = np.array([[1.0, 4.0, 0.0], [3.0, 2.0, 0.0]])  # 2 m ahead, 2 m to the right
+    points = np.array([[2.0, 0.0], [2.0, 0.5], [2.0, 0.65], [0.0, -2.0], [0.0, -2.55], [5.0, 5.0]])
+    kept = without_teammates(points, pose, mates, np.array([0.55, 0.6]))
+    np.testing.assert_allclose(kept, [[2.0, 0.65], [5.0, 5.0]])
+    np.testing.assert_allclose(without_teammates(points, pose, mates[:0], np.zeros(0)), points)

@@ -16,6 +16,7 @@
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
             <topic>/formation/state</topic>
+            <topic>/planning/local_path</topic>
             <topic>/robot1/scan</topic>
           </topics>
           <services reply="ALLOW">
@@ -42,6 +43,7 @@
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
             <topic>/formation/state</topic>
+            <topic>/planning/local_path</topic>
             <topic>/robot2/scan</topic>
           </topics>
           <services reply="ALLOW">
@@ -68,6 +70,7 @@
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
             <topic>/formation/state</topic>
+            <topic>/planning/local_path</topic>
             <topic>/robot3/scan</topic>
           </topics>
           <services reply="ALLOW">
@@ -94,6 +97,7 @@
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
             <topic>/formation/state</topic>
+            <topic>/planning/local_path</topic>
             <topic>/robot4/scan</topic>
           </topics>
           <services reply="ALLOW">

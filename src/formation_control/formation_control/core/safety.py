@@ -203,6 +203,23 @@ def disc_outline(centres: np.ndarray, radius, count: int = 24) -> np.ndarray:
     return (centres[:, None, :] + radius[:, None, None] * ring[None, :, :]).reshape(-1, 2)
 
 
+def without_teammates(points: np.ndarray, pose: np.ndarray, others: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """Return the scan points (k,2, frame of ``pose``) not within ``radius`` (per teammate, (m,)) of a teammate.
+
+    A teammate's returns must not act as an obstacle (it repels through the state, and a turning
+    teammate's returns look like a moving person): with the estimate a decimetre off, a fixed margin
+    left them in (the leader yielded to a spinning follower at a door, formation_sim with 30 % of the
+    observations lost), so the nodes grow the radius with the teammate's position uncertainty.
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    others = np.asarray(others, dtype=float).reshape(-1, 3)
+    if points.shape[0] == 0 or others.shape[0] == 0:
+        return points
+    rel = se2.relative(np.asarray(pose, dtype=float), others)[:, :2]
+    d2 = np.sum((points[:, None, :] - rel[None, :, :]) ** 2, axis=2)
+    return points[~np.any(d2 < np.square(np.asarray(radius, dtype=float).reshape(1, -1)), axis=1)]
+
+
 def teammate_sigma(covariance: np.ndarray, relative: np.ndarray, me: int, k_sigma: float = 2.0) -> np.ndarray:
     """Return, per other robot, k_sigma x the 1-sigma uncertainty [m] of its position relative to robot ``me``.
 

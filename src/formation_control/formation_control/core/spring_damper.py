@@ -612,7 +612,8 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
                   virtual_velocity: np.ndarray, previous_blend: float, dt: float,
                   params: SpringDamperParams, moving: np.ndarray | None = None,
                   frame: np.ndarray | None = None, track: tuple[np.ndarray, np.ndarray] | None = None,
-                  sight_points: np.ndarray | None = None) -> tuple[float, float, bool, np.ndarray, float]:
+                  sight_points: np.ndarray | None = None,
+                  extra_force: np.ndarray | None = None) -> tuple[float, float, bool, np.ndarray, float]:
     """Return (v, omega, clamped, u, blend): one follower's decision (paper Algorithm 2, decideFollowerStrategy).
 
     poses (n,3), velocities (n,2) in the map (row 0 leader); scan_points
@@ -626,7 +627,8 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
     (track_target). sight_points (k,2, follower frame): what the sight tests see, e.g. the
     last seconds of scans carried into the current pose (a SICK sees only its front half, and a
     wall beside or behind the follower must still block the line to a slot); None: scan_points.
-    The guard is applied by the caller.
+    extra_force (2,), map frame [N]: added to the spring-damper force (core.give_way). The guard is
+    applied by the caller.
     """
     frame = np.asarray(poses[0] if frame is None else frame, dtype=float)
     scan_points = np.asarray(scan_points, dtype=float).reshape(-1, 2)
@@ -669,6 +671,8 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
     velocities = np.array(velocities, dtype=float)
     velocities[index] = virtual_velocity
     force = follower_force(index, poses, velocities, leader_omega, shape, scan_points, params, moving, frame)
+    if extra_force is not None and np.all(np.isfinite(extra_force)):
+        force = force + np.asarray(extra_force, dtype=float)
     v, omega, clamped, u = force_to_unicycle(force, poses[index], virtual_velocity, previous, dt, params,
                                              rest_heading=float(frame[2]))
     return v, omega, clamped, u, blend

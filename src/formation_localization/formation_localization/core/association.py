@@ -32,8 +32,13 @@ IC_PROBABILITY = 0.99  # individual gate confidence [1]
 JC_PROBABILITY = 0.99  # joint gate confidence [1]
 EXTENT_MARGIN = 0.3  # slack when comparing a line's extent with the map segment [m]
 MIN_OVERLAP_FRACTION = 0.6  # share of an observed segment that must lie on the map segment [1]
-MAX_NODES = 5000
-COARSE_GATE = (2.0, 0.6)  # pre-gate before the Mahalanobis test: distance [m] (rho for lines), angle [rad]  # interpretation-tree nodes before JCBB returns its best so far [1]
+# Interpretation-tree nodes before JCBB returns its best so far [1]. 1 500 since session 5: on two
+# door_opens replays the pairings (and every NEES) equal those with 5 000, and the p99 search time
+# falls from 174-201 ms to 45-49 ms (with 1 000 too the pairings are equal; with 500 one NEES
+# fraction moves by 0.012). The long searches branch over which of a follower's two laser views
+# of a wall to keep (pair_once_per: robot), ties in the pairing count.
+MAX_NODES = 1500
+COARSE_GATE = (2.0, 0.6)  # pre-gate before the Mahalanobis test: distance [m] (rho for lines), angle [rad]
 
 
 @dataclass
