@@ -21,8 +21,9 @@ from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
 from formation_control.core.give_way import give_way_force, path_ahead
-from formation_control.core.safety import (GuardState, carry_points, dead_reckon, disc_outline, guard_command,
-                                           scan_geometry_ok, scan_to_points, teammate_sigma, without_teammates)
+from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command,
+                                           integrate_commands, pose_at_stamp, scan_geometry_ok, scan_to_points,
+                                           teammate_sigma, without_teammates)
 from formation_control.core.spring_damper import Formation, MovingMemory, cap_norm, follower_step, moving_points
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, SCAN_QOS,
@@ -33,6 +34,7 @@ from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGN
 SIGHT_MEMORY = 2.0  # scans of the last this many seconds feed the follower's sight tests [s]
 TEAMMATE_LOOKAHEAD = 0.6  # the guard also sees each teammate where its velocity takes it in this time [s]
 POSE_HISTORY = 100  # own poses of recent states, to pose a scan at its stamp [1]
+COMMAND_HISTORY = 40  # commands sent (4 s at 10 Hz), to carry a scan newer than the newest state [1]
 SCAN_HISTORY = 20  # scans kept for moving-obstacle differencing [1]
 VELOCITY_FILTER = 0.5  # weight of the newest finite-difference velocity [1]
 MAX_ESTIMATED_SPEED = 1.5  # bound of a finite-difference robot speed [m/s] (2x the Pioneer limit)
@@ -98,6 +100,7 @@ class FollowerNode(Node):
         self._path = None             # the leader's local path (k,2), map frame
         self._path_rx = -np.inf
         self._cmd = np.zeros(2)
+        self._cmd_hist: deque = deque(maxlen=COMMAND_HISTORY)  # (node time, v, omega) of the commands sent
         self._u = np.zeros(2)
         self._blend = 1.0
         self._shape_n = 0
@@ -217,6 +220,7 @@ class FollowerNode(Node):
             self._counters['stale_events'] += 1
         self._was_stopped, self._stop_reason = True, reason
         self._cmd[:] = 0.0
+        self._cmd_hist.append((self._now(), 0.0, 0.0))
         self._u[:] = 0.0
         self._cmd_pub.publish(twist(0.0, 0.0))
         self.get_logger().warn(f'{self._robot_id} stopped: {detail}', throttle_duration_sec=WARN_THROTTLE)
@@ -250,9 +254,9 @@ class FollowerNode(Node):
         # The guard sees the scan (teammate returns dropped) plus the teammates' full discs from the state.
         # Each teammate also where it will be in TEAMMATE_LOOKAHEAD s (the guard of one robot alone, for a
         # static obstacle, let two followers driving at each other collide in formation_sim).
-        # All of it where the robots are now: the state is up to a SICK period old (dead_reckon).
+        # All of it where the robots are now: the state is up to a SICK period old (integrate_commands).
         age = now - self._state_stamp
-        own_now = dead_reckon(state.poses[index], self._cmd, age)
+        own_now = integrate_commands(state.poses[index], self._cmd_hist, self._state_stamp, now)
         mate_velocities = np.delete(self._velocities, index, axis=0)
         others = np.delete(state.poses, index, axis=0)
         others[:, :2] += max(age, 0.0) * mate_velocities
@@ -285,6 +289,7 @@ class FollowerNode(Node):
         self._counters['guard_stop'] += int(guard_state == GuardState.STOP)
         self._counters['commands'] += 1
         self._cmd[:] = v, w
+        self._cmd_hist.append((self._now(), v, w))
         self._was_stopped = False
         self._stop_reason = ''
         self._cmd_pub.publish(twist(v, w))
@@ -309,8 +314,8 @@ class FollowerNode(Node):
         return without_teammates(points, state.poses[index], np.delete(state.poses, index, axis=0), radius)
 
     def _pose_at(self, stamp: float, fallback: np.ndarray | None) -> np.ndarray | None:
-        """Return this robot's pose at a scan's stamp from the recent states (fallback if none)."""
-        return se2.pose_from_history(self._pose_hist, stamp, fallback)
+        """Return this robot's pose at a scan's stamp (core.safety.pose_at_stamp)."""
+        return pose_at_stamp(self._pose_hist, stamp, fallback, self._cmd_hist)
 
     def _moving_mask(self, points: np.ndarray, stamp: float, pose_now: np.ndarray) -> np.ndarray | None:
         """Flag points that moved since the scan about moving_lag earlier (None if no such scan)."""

@@ -23,8 +23,9 @@ from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
 from formation_control.core.leader_strategy import LeaderParams, carrot_point, leader_step
-from formation_control.core.safety import (GuardState, carry_points, dead_reckon, disc_outline, guard_command,
-                                           scan_geometry_ok, scan_to_points, teammate_sigma, without_teammates)
+from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command,
+                                           integrate_commands, pose_at_stamp, scan_geometry_ok, scan_to_points,
+                                           teammate_sigma, without_teammates)
 from formation_control.core.spring_damper import Formation, MovingMemory, admissible_shape_error, moving_points
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, PLAN_QOS, SCAN_QOS,
@@ -33,6 +34,7 @@ from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGN
                                           path_xy, stamp_seconds, twist)
 
 POSE_HISTORY = 100  # own poses of recent states, to pose a scan at its stamp [1]
+COMMAND_HISTORY = 40  # commands sent (4 s at 10 Hz), to carry a scan newer than the newest state [1]
 SCAN_HISTORY = 20  # scans kept for moving-obstacle differencing [1]
 TEAMMATE_MARGIN = 0.15  # scan points within robot_radius + max(this, 2 sigma) of a follower are the follower [m]
 
@@ -100,6 +102,7 @@ class LeaderNode(Node):
         self._scans: deque = deque(maxlen=SCAN_HISTORY)
         self._scan_rx = -np.inf
         self._cmd = np.zeros(2)
+        self._cmd_hist: deque = deque(maxlen=COMMAND_HISTORY)  # (node time, v, omega) of the commands sent
         self._u = np.zeros(2)
         self._reached_goal = None
         self._goal = None  # (2,) the global plan's last point [m, map]; None: the local path's end is the goal
@@ -200,6 +203,7 @@ class LeaderNode(Node):
         self._counters[f'stopped_{reason}'] += 1
         self._status_text = f'stopped: {detail}'
         self._cmd[:] = 0.0
+        self._cmd_hist.append((self._now(), 0.0, 0.0))
         self._u[:] = 0.0
         self._cmd_pub.publish(twist(0.0, 0.0))
         if reason != 'no_path':
@@ -241,8 +245,8 @@ class LeaderNode(Node):
         # The scan is up to a SICK period old: carry it into the current pose (guard and forces use it now).
         points = carry_points(points, pose_then, state.poses[0])
         # The guard sees everything: the whole scan plus the followers' discs from the state, from where the
-        # leader is now (the state is up to a SICK period old: dead_reckon).
-        own_now = dead_reckon(state.poses[0], self._cmd, now - self._state_stamp)
+        # leader is now (the state is up to a SICK period old: integrate_commands).
+        own_now = integrate_commands(state.poses[0], self._cmd_hist, self._state_stamp, now)
         mates = se2.relative(own_now, state.poses[1:])[:, :2]
         mate_radius = self._params.robot_radius + teammate_sigma(state.covariance, state.relative, 0)
         guard_points = np.concatenate([carry_points(points, state.poses[0], own_now), disc_outline(mates, mate_radius)])
@@ -275,6 +279,7 @@ class LeaderNode(Node):
             self._reached_goal = self._path[-1].copy()
             self._counters['goals_reached'] += 1
         self._cmd[:] = v, w
+        self._cmd_hist.append((self._now(), v, w))
         self._status_text = ('goal reached' if reached else 'at the local path end, waiting for a path' if at_path_end
                              else f'following path (guard {guard_state.name})')
         self._cmd_pub.publish(twist(v, w))
@@ -293,8 +298,8 @@ class LeaderNode(Node):
         self._status_pub.publish(msg)
 
     def _pose_at(self, stamp: float, fallback: np.ndarray | None) -> np.ndarray | None:
-        """Return this robot's pose at a scan's stamp from the recent states (fallback if none)."""
-        return se2.pose_from_history(self._pose_hist, stamp, fallback)
+        """Return this robot's pose at a scan's stamp (core.safety.pose_at_stamp)."""
+        return pose_at_stamp(self._pose_hist, stamp, fallback, self._cmd_hist)
 
     def _moving_mask(self, points: np.ndarray, stamp: float, pose_now: np.ndarray) -> np.ndarray | None:
         for old_stamp, old_pose, old_points in reversed(self._scans):

@@ -225,3 +225,21 @@ def test_without_teammates_drops_returns_within_each_teammates_radius():
     kept = without_teammates(points, pose, mates, np.array([0.55, 0.6]))
     np.testing.assert_allclose(kept, [[2.0, 0.65], [5.0, 5.0]])
     np.testing.assert_allclose(without_teammates(points, pose, mates[:0], np.zeros(0)), points)
+
+
+def test_pose_at_stamp_interpolates_inside_and_integrates_the_commands_past_the_newest_state():
+    from collections import deque
+    from formation_control.core.safety import pose_at_stamp
+    history = deque([(10.0, np.array([0.0, 0.0, 0.0])), (10.25, np.array([0.0, 0.0, 0.25]))])
+    turning = [(10.2, 0.0, 1.0), (10.35, 0.0, -1.0)]  # on the spot: +1 rad/s, then -1 rad/s from 10.35 s
+    np.testing.assert_allclose(pose_at_stamp(history, 10.125, None, turning), [0.0, 0.0, 0.125])
+    # 0.2 s past the newest state: +0.1 rad then -0.1 rad, back at 0.25 (one held command: 0.05 or 0.45)
+    np.testing.assert_allclose(pose_at_stamp(history, 10.45, None, turning), [0.0, 0.0, 0.25], atol=1e-12)
+    np.testing.assert_allclose(pose_at_stamp(history, 10.3, None, turning), [0.0, 0.0, 0.30], atol=1e-12)
+    straight = [(9.0, 0.5, 0.0)]
+    moved = pose_at_stamp(history, 10.45, None, straight)
+    np.testing.assert_allclose(moved[:2], 0.1 * np.array([np.cos(0.25), np.sin(0.25)]), atol=1e-12)
+    fallback = np.array([9.0, 9.0, 0.0])
+    np.testing.assert_allclose(pose_at_stamp(history, 11.5, fallback, straight), fallback)  # beyond 1 s ahead
+    np.testing.assert_allclose(pose_at_stamp(history, 10.45, None, []), [0.0, 0.0, 0.25])  # no command: standing
+    assert pose_at_stamp(deque(), 10.0, None, straight) is None

@@ -181,6 +181,47 @@ def dead_reckon(pose: np.ndarray, command: np.ndarray, age: float) -> np.ndarray
     return se2.compose(pose, unicycle_increment(float(command[0]), float(command[1]), min(age, 1.0)))
 
 
+def integrate_commands(pose: np.ndarray, commands, t_from: float, t_to: float) -> np.ndarray:
+    """Return pose (3,) at t_from carried to t_to by the commands issued ((time, v, omega), oldest first).
+
+    Each command holds from its time to the next one's; the command in force at t_from is the last
+    one issued at or before it (none: standing). Open-loop, as dead_reckon, but through every
+    command of the interval: a robot turning on the spot reverses its turn every few tenths of a
+    second, and one held command carried a scan half a second the wrong way.
+    """
+    pose = np.asarray(pose, dtype=float)
+    if not t_to > t_from:
+        return pose
+    times = np.array([c[0] for c in commands], dtype=float)
+    k = int(np.searchsorted(times, t_from, side='right')) - 1  # the command in force at t_from (-1: none)
+    t = t_from
+    while t < t_to:
+        end = min(float(times[k + 1]) if k + 1 < times.size else np.inf, t_to)
+        if k >= 0 and end > t:
+            pose = se2.compose(pose, unicycle_increment(float(commands[k][1]), float(commands[k][2]), end - t))
+        t = max(t, end)
+        k += 1
+    return pose
+
+
+def pose_at_stamp(history, stamp: float, fallback: np.ndarray | None, commands,
+                  slack: float = 0.5, ahead: float = 1.0) -> np.ndarray | None:
+    """Return the robot's pose at a scan's ``stamp`` from its state history ((stamp, pose) oldest first).
+
+    Inside the history: interpolated (se2.pose_from_history). Newer than the newest state (the state
+    of a scan comes after the scan: 0.25 s in a nominal run, 0.5-0.75 s with 30 % of the observations
+    lost and 200 +- 200 ms late) by at most ``ahead``: the newest pose carried by the commands issued
+    since (``integrate_commands``). Clamping it to the newest pose posed the scans of a robot turning
+    on the spot 0.15 rad off (median; 0.45 rad p90), and the scan differencing took the walls for
+    moving people (formation_sim, the leader in front of the door_opens door).
+    """
+    if history:
+        last_stamp, last_pose = history[-1]
+        if last_stamp < stamp <= last_stamp + ahead:
+            return integrate_commands(last_pose, commands, last_stamp, stamp)
+    return se2.pose_from_history(history, stamp, fallback, slack)
+
+
 MAX_SCAN_RANGE = 1000.0  # a LaserScan range_max beyond this is garbage, not a laser [m]
 
 
