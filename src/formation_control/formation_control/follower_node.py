@@ -29,7 +29,7 @@ from formation_control.core.state_check import StateRejected, check_formation_st
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, SCAN_QOS,
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
                                           declare_controller_params, declare_formation_frame, diagnostic_array,
-                                          path_xy, run, stamp_seconds, twist)
+                                          checked_path, run, stamp_seconds, twist)
 
 SIGHT_MEMORY = 2.0  # scans of the last this many seconds feed the follower's sight tests [s]
 TEAMMATE_LOOKAHEAD = 0.6  # the guard also sees each teammate where its velocity takes it in this time [s]
@@ -172,12 +172,8 @@ class FollowerNode(Node):
 
     def _on_path(self, msg: Path) -> None:
         """Keep the leader's local path (map frame, finite points) for give-way; reject others."""
-        self._counters['paths_received'] += 1
-        xy = path_xy(msg)
+        xy = checked_path(self, msg, self._counters)
         if xy is None:
-            self._counters['paths_rejected'] += 1
-            self.get_logger().warn(f'path rejected (frame "{msg.header.frame_id}" or non-finite points)',
-                                   throttle_duration_sec=WARN_THROTTLE)
             return
         self._path = xy if xy.shape[0] else None
         self._path_rx = self._now()

@@ -31,7 +31,7 @@ from formation_control.core.state_check import StateRejected, check_formation_st
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, PLAN_QOS, SCAN_QOS,
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
                                           declare_controller_params, declare_formation_frame, diagnostic_array, run,
-                                          path_xy, stamp_seconds, twist)
+                                          checked_path, stamp_seconds, twist)
 
 POSE_HISTORY = 100  # own poses of recent states, to pose a scan at its stamp [1]
 COMMAND_HISTORY = 40  # commands sent (4 s at 10 Hz), to carry a scan newer than the newest state [1]
@@ -132,12 +132,8 @@ class LeaderNode(Node):
 
     def _on_path(self, msg: Path) -> None:
         """Keep the local path (map frame, finite points); an empty path stops the leader."""
-        self._counters['paths_received'] += 1
-        xy = path_xy(msg)
+        xy = checked_path(self, msg, self._counters)
         if xy is None:
-            self._counters['paths_rejected'] += 1
-            self.get_logger().warn(f'path rejected (frame "{msg.header.frame_id}" or non-finite points)',
-                                   throttle_duration_sec=WARN_THROTTLE)
             return
         self._path = xy if xy.shape[0] else None
         if self._path is not None and self._reached_goal is not None and \

@@ -117,10 +117,21 @@ def stamp_seconds(stamp: Any) -> float:
 
 
 def path_xy(msg: Any) -> np.ndarray | None:
-    """Return a nav_msgs/Path's points (k,2) in the map frame, or None if its frame is not map or a point is not finite."""
+    """Return a nav_msgs/Path's points (k,2) in the map frame; None if its frame is not map or a point not finite."""
     xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=float).reshape(-1, 2)
     if msg.header.frame_id not in ('map', '') or not np.all(np.isfinite(xy)):
         return None
+    return xy
+
+
+def checked_path(node: Node, msg: Any, counters: dict) -> np.ndarray | None:
+    """Return a received path's points (k,2) (path_xy), counting it; None (counted, warned, throttled) if rejected."""
+    counters['paths_received'] += 1
+    xy = path_xy(msg)
+    if xy is None:
+        counters['paths_rejected'] += 1
+        node.get_logger().warn(f'path rejected (frame "{msg.header.frame_id}" or non-finite points)',
+                               throttle_duration_sec=WARN_THROTTLE)
     return xy
 
 
