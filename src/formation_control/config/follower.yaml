@@ -12,7 +12,7 @@
     laser_x: 0.0              # laser position ahead of base_link [m]
     robot_filter_margin: 0.15 # scan points this close to a teammate's footprint are the teammate [m]
     state_topic: /formation/state
-    path_topic: /planning/local_path   # the leader's local path, for give-way; empty: none
+    path_topic: /formation/path_ahead  # the leader's path ahead (leader node), for give-way; empty: none
     # Give way to the leader's path ahead (core/give_way.py): pushed off it within the clearance
     give_way_clearance: 1.0   # [m]; 0 = off (2 x robot_radius + 0.2)
     give_way_lookahead: 3.0   # length of the leader's path ahead kept free [m]

@@ -16,6 +16,9 @@
     scan_topic: ''              # empty: /<robot_id>/scan
     cmd_vel_topic: ''           # empty: /<robot_id>/cmd_vel
     status_topic: /mission/leader_status   # MissionStatus; REACHED at the goal
+    path_ahead_topic: /formation/path_ahead  # the first path_ahead_length of the local path, for the followers' give-way
+    path_ahead_length: 3.0    # [m] (= the followers' give_way_lookahead)
+    path_ahead_step: 0.25     # point spacing [m]
     # Pure pursuit and slow-down
     lookahead: 1.2              # carrot distance [m]
     v_nominal: 0.5              # cruise speed [m/s]

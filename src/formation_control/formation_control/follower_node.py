@@ -73,8 +73,8 @@ class FollowerNode(Node):
             if not (np.isfinite(value) and value >= 0.0):
                 raise ConfigError(f'parameter {name} must be finite and >= 0, got {value}')
             self._give_way[key] = value
-        path_topic = str(declare(self, 'path_topic', '/planning/local_path',
-                                 "the leader's local path (nav_msgs/Path, map frame); empty: no give-way"))
+        path_topic = str(declare(self, 'path_topic', '/formation/path_ahead',
+                                 "the leader's path ahead (nav_msgs/Path, map frame, the leader node); empty: no give-way"))
         state_topic = str(declare(self, 'state_topic', '/formation/state', 'formation state topic'))
         scan_topic = str(declare(self, 'scan_topic', '', 'scan topic; empty: /<robot_id>/scan'))
         cmd_topic = str(declare(self, 'cmd_vel_topic', '', 'command topic; empty: /<robot_id>/cmd_vel'))

@@ -22,6 +22,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
+from formation_control.core.give_way import path_ahead, resample
 from formation_control.core.leader_strategy import LeaderParams, carrot_point, leader_step
 from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command,
                                            integrate_commands, pose_at_stamp, scan_geometry_ok, scan_to_points,
@@ -31,11 +32,12 @@ from formation_control.core.state_check import StateRejected, check_formation_st
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, PLAN_QOS, SCAN_QOS,
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
                                           declare_controller_params, declare_formation_frame, diagnostic_array, run,
-                                          checked_path, stamp_seconds, twist)
+                                          checked_path, path_message, stamp_seconds, twist)
 
 POSE_HISTORY = 100  # own poses of recent states, to pose a scan at its stamp [1]
 COMMAND_HISTORY = 40  # commands sent (4 s at 10 Hz), to carry a scan newer than the newest state [1]
 SCAN_HISTORY = 20  # scans kept for moving-obstacle differencing [1]
+AHEAD_PERIOD = 0.25  # the path ahead is published at most this often, the state's 4 Hz [s]
 TEAMMATE_MARGIN = 0.15  # scan points within robot_radius + max(this, 2 sigma) of a follower are the follower [m]
 
 
@@ -118,6 +120,16 @@ class LeaderNode(Node):
 
         self._cmd_pub = self.create_publisher(Twist, cmd_topic or f'/{self._robot_id}/cmd_vel', COMMAND_QOS)
         self._status_pub = self.create_publisher(MissionStatus, status_topic, STATE_QOS)
+        ahead_topic = str(declare(self, 'path_ahead_topic', '/formation/path_ahead',
+                                  "the first path_ahead_length of the local path from the leader, for the followers' "
+                                  'give-way (nav_msgs/Path, map frame); empty: not published'))
+        self._ahead_length = float(declare(self, 'path_ahead_length', 3.0, 'length of the published path ahead [m]'))
+        self._ahead_step = float(declare(self, 'path_ahead_step', 0.25, 'point spacing of the path ahead [m]'))
+        for name in ('ahead_length', 'ahead_step'):
+            if not (np.isfinite(getattr(self, '_' + name)) and getattr(self, '_' + name) > 0.0):
+                raise ConfigError(f'parameter path_{name} must be > 0, got {getattr(self, "_" + name)}')
+        self._ahead_pub = self.create_publisher(Path, ahead_topic, STATE_QOS) if ahead_topic else None
+        self._ahead_sent = -np.inf
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.create_subscription(Path, path_topic, self._on_path, STATE_QOS)
         if goal_topic:
@@ -280,6 +292,10 @@ class LeaderNode(Node):
                              else f'following path (guard {guard_state.name})')
         self._cmd_pub.publish(twist(v, w))
         self._publish_status(MissionStatus.REACHED if reached else MissionStatus.EXECUTING)
+        if self._ahead_pub is not None and not now - self._ahead_sent < AHEAD_PERIOD:
+            self._ahead_sent = now
+            ahead = resample(path_ahead(self._path, state.poses[0, :2], self._ahead_length), self._ahead_step)
+            self._ahead_pub.publish(path_message(ahead, self.get_clock().now().to_msg()))
 
     def _publish_status(self, state: int) -> None:
         msg = MissionStatus()

@@ -6,7 +6,8 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -122,6 +123,19 @@ def path_xy(msg: Any) -> np.ndarray | None:
     if msg.header.frame_id not in ('map', '') or not np.all(np.isfinite(xy)):
         return None
     return xy
+
+
+def path_message(xy: np.ndarray, stamp: Any, frame_id: str = 'map') -> Path:
+    """Return a nav_msgs/Path of the points (k,2), every pose stamped ``stamp``, orientation identity."""
+    msg = Path()
+    msg.header.stamp, msg.header.frame_id = stamp, frame_id
+    for x, y in np.asarray(xy, dtype=float).reshape(-1, 2):
+        pose = PoseStamped()
+        pose.header = msg.header
+        pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+        pose.pose.orientation.w = 1.0
+        msg.poses.append(pose)
+    return msg
 
 
 def checked_path(node: Node, msg: Any, counters: dict) -> np.ndarray | None:

@@ -44,3 +44,12 @@ def test_overflowing_paths_give_no_force():
     huge = np.array([[0.0, 0.0], [1e308, 1e308], [-1e308, 1e308]])
     assert not np.any(give_way_force(np.array([1.0, 0.0]), path_ahead(huge, np.zeros(2), 3.0), 1.0, 1.5, 1.5))
     assert np.all(np.isfinite(give_way_force(np.array([1.0, 0.0]), huge, 1.0, 1.5, 1.5)))
+
+
+def test_resample_keeps_the_ends_and_the_spacing():
+    from formation_control.core.give_way import resample
+    out = resample(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.6]]), 0.25)
+    np.testing.assert_allclose(out[[0, -1]], [[0.0, 0.0], [1.0, 0.6]])
+    steps = np.hypot(*np.diff(out, axis=0).T)
+    assert out.shape == (8, 2) and np.all(steps <= 0.25 + 1e-12) and np.allclose(steps[:-1], 0.25)
+    np.testing.assert_allclose(resample(np.array([[2.0, 3.0]]), 0.25), [[2.0, 3.0]])

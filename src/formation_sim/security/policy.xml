@@ -15,8 +15,8 @@
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
+            <topic>/formation/path_ahead</topic>
             <topic>/formation/state</topic>
-            <topic>/planning/local_path</topic>
             <topic>/robot1/scan</topic>
           </topics>
           <services reply="ALLOW">
@@ -42,8 +42,8 @@
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
+            <topic>/formation/path_ahead</topic>
             <topic>/formation/state</topic>
-            <topic>/planning/local_path</topic>
             <topic>/robot2/scan</topic>
           </topics>
           <services reply="ALLOW">
@@ -69,8 +69,8 @@
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
+            <topic>/formation/path_ahead</topic>
             <topic>/formation/state</topic>
-            <topic>/planning/local_path</topic>
             <topic>/robot3/scan</topic>
           </topics>
           <services reply="ALLOW">
@@ -96,8 +96,8 @@
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
+            <topic>/formation/path_ahead</topic>
             <topic>/formation/state</topic>
-            <topic>/planning/local_path</topic>
             <topic>/robot4/scan</topic>
           </topics>
           <services reply="ALLOW">
@@ -146,6 +146,7 @@
         <profile ns="/" node="leader">
           <topics publish="ALLOW">
             <topic>/diagnostics</topic>
+            <topic>/formation/path_ahead</topic>
             <topic>/mission/leader_status</topic>
             <topic>/parameter_events</topic>
             <topic>/robot0/cmd_vel</topic>
@@ -316,6 +317,7 @@
             <topic>/clock</topic>
             <topic>/diagnostics</topic>
             <topic>/formation/fused_features</topic>
+            <topic>/formation/path_ahead</topic>
             <topic>/formation/state</topic>
             <topic>/map/features</topic>
             <topic>/mission/leader_status</topic>

@@ -7,7 +7,9 @@ with 30 % of the observations lost: the leader past the door, a follower at the 
 A follower within ``clearance`` of the leader's local path ahead of the leader is pushed off it,
 perpendicular to the path, with a spring force that is zero at ``clearance``; the force is added
 to the follower's spring-damper force (it does not replace the slot, so the follower comes back
-once the leader has passed).
+once the leader has passed). The leader publishes that part of its path (``path_ahead`` resampled,
+/formation/path_ahead, ~13 poses): the whole local path to every follower cost ~35 kB/s each on the
+two-host link and delayed the followers' scans there.
 """
 from __future__ import annotations
 
@@ -72,3 +74,13 @@ def give_way_force(position: np.ndarray, ahead: np.ndarray, clearance: float, ga
         return np.zeros(2)
     force = min(gain * (clearance - dist[k]), force_max) * direction
     return force if np.all(np.isfinite(force)) else np.zeros(2)  # e.g. a path at 1e308 m (fuzzed)
+
+
+def resample(polyline: np.ndarray, step: float) -> np.ndarray:
+    """Return the polyline (k,2) resampled every ``step`` [m] along it, both end points kept."""
+    points = np.asarray(polyline, dtype=float).reshape(-1, 2)
+    if points.shape[0] < 2 or not step > 0.0:
+        return points.copy()
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+    s = np.append(np.arange(0.0, cum[-1], step), cum[-1])
+    return np.column_stack([np.interp(s, cum, points[:, 0]), np.interp(s, cum, points[:, 1])])
