@@ -45,7 +45,7 @@ GIVE_WAY_PARAMS = (
     ('lookahead', 'give_way_lookahead', 3.0, "length of the leader's path ahead that is kept free [m]"),
     ('gain', 'k_give_way', 1.5, 'give-way spring gain [N/m]'),
     ('force_max', 'f_give_way_max', 1.5, 'cap of the give-way force [N] (above f_slot_max: it wins over the slot)'),
-    ('path_timeout', 'give_way_path_timeout', 2.0, 'a local path older than this (node clock) is not given way to [s]'),
+    ('path_timeout', 'give_way_path_timeout', 2.0, 'a path ahead older than this (node clock) is not given way to [s]'),
 )
 
 
@@ -97,7 +97,7 @@ class FollowerNode(Node):
         self._pose_hist: deque = deque(maxlen=POSE_HISTORY)  # (state stamp, own pose (3,))
         self._scans: deque = deque(maxlen=SCAN_HISTORY)  # (stamp, own pose or None, points (k,2))
         self._scan_rx = -np.inf
-        self._path = None             # the leader's local path (k,2), map frame
+        self._path = None             # the leader's path ahead (k,2), map frame (/formation/path_ahead)
         self._path_rx = -np.inf
         self._cmd = np.zeros(2)
         self._cmd_hist: deque = deque(maxlen=COMMAND_HISTORY)  # (node time, v, omega) of the commands sent
@@ -171,7 +171,7 @@ class FollowerNode(Node):
             self._pose_hist.append((self._state_stamp, own.copy()))
 
     def _on_path(self, msg: Path) -> None:
-        """Keep the leader's local path (map frame, finite points) for give-way; reject others."""
+        """Keep the leader's path ahead (map frame, finite points) for give-way; reject others."""
         xy = checked_path(self, msg, self._counters)
         if xy is None:
             return

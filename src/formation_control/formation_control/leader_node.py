@@ -18,6 +18,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from formation_msgs.msg import FormationState, MissionStatus
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Path
+from std_msgs.msg import Header
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
@@ -32,7 +33,7 @@ from formation_control.core.state_check import StateRejected, check_formation_st
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, PLAN_QOS, SCAN_QOS,
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
                                           declare_controller_params, declare_formation_frame, diagnostic_array, run,
-                                          checked_path, path_message, stamp_seconds, twist)
+                                          checked_path, path_msg, stamp_seconds, twist)
 
 POSE_HISTORY = 100  # own poses of recent states, to pose a scan at its stamp [1]
 COMMAND_HISTORY = 40  # commands sent (4 s at 10 Hz), to carry a scan newer than the newest state [1]
@@ -295,7 +296,7 @@ class LeaderNode(Node):
         if self._ahead_pub is not None and not now - self._ahead_sent < AHEAD_PERIOD:
             self._ahead_sent = now
             ahead = resample(path_ahead(self._path, state.poses[0, :2], self._ahead_length), self._ahead_step)
-            self._ahead_pub.publish(path_message(ahead, self.get_clock().now().to_msg()))
+            self._ahead_pub.publish(path_msg(ahead, Header(frame_id='map', stamp=self.get_clock().now().to_msg())))
 
     def _publish_status(self, state: int) -> None:
         msg = MissionStatus()

@@ -125,16 +125,25 @@ def path_xy(msg: Any) -> np.ndarray | None:
     return xy
 
 
-def path_message(xy: np.ndarray, stamp: Any, frame_id: str = 'map') -> Path:
-    """Return a nav_msgs/Path of the points (k,2), every pose stamped ``stamp``, orientation identity."""
+def yaw_quaternion(yaw: float) -> tuple[float, float]:
+    """Return (z, w) of a yaw rotation."""
+    return math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+
+
+def path_msg(xy: np.ndarray, header: Any) -> Path:
+    """Return a nav_msgs/Path through points (k, 2) [m], each pose facing the next point."""
     msg = Path()
-    msg.header.stamp, msg.header.frame_id = stamp, frame_id
-    for x, y in np.asarray(xy, dtype=float).reshape(-1, 2):
-        pose = PoseStamped()
-        pose.header = msg.header
-        pose.pose.position.x, pose.pose.position.y = float(x), float(y)
-        pose.pose.orientation.w = 1.0
-        msg.poses.append(pose)
+    msg.header = header
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    d = np.diff(xy, axis=0)
+    yaw = np.arctan2(d[:, 1], d[:, 0]) if len(d) else np.zeros(0)
+    yaw = np.append(yaw, yaw[-1] if len(yaw) else 0.0)
+    for (x, y), a in zip(xy, yaw):
+        p = PoseStamped()
+        p.header = header
+        p.pose.position.x, p.pose.position.y = float(x), float(y)
+        p.pose.orientation.z, p.pose.orientation.w = yaw_quaternion(float(a))
+        msg.poses.append(p)
     return msg
 
 

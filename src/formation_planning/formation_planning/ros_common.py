@@ -8,13 +8,13 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from formation_msgs.msg import RiskMap as RiskMapMsg
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from formation_control.node_runtime import ConfigError, run_node as run  # noqa: F401 - re-exported
+from formation_control.ros_common import path_msg, yaw_quaternion  # noqa: F401 - re-exported (one Path builder)
 from formation_planning.core.grid import GridSpec
 from formation_planning.core.risk_map import occupancy_values
 
@@ -85,28 +85,6 @@ def risk_from_msg(msg: RiskMapMsg, allow_nan: bool = False) -> tuple[np.ndarray,
     if np.any((risk[finite] < 0) | (risk[finite] > 1)):
         raise ValueError('risk outside [0, 1]')
     return risk.reshape(grid.shape), grid
-
-
-def yaw_quaternion(yaw: float) -> tuple[float, float]:
-    """Return (z, w) of a yaw rotation."""
-    return math.sin(0.5 * yaw), math.cos(0.5 * yaw)
-
-
-def path_msg(xy: np.ndarray, header: Any) -> Path:
-    """Return a nav_msgs/Path through points (k, 2) [m], each pose facing the next point."""
-    msg = Path()
-    msg.header = header
-    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-    d = np.diff(xy, axis=0)
-    yaw = np.arctan2(d[:, 1], d[:, 0]) if len(d) else np.zeros(0)
-    yaw = np.append(yaw, yaw[-1] if len(yaw) else 0.0)
-    for (x, y), a in zip(xy, yaw):
-        p = PoseStamped()
-        p.header = header
-        p.pose.position.x, p.pose.position.y = float(x), float(y)
-        p.pose.orientation.z, p.pose.orientation.w = yaw_quaternion(float(a))
-        msg.poses.append(p)
-    return msg
 
 
 def path_xy(msg: Path) -> np.ndarray:

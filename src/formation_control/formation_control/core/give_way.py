@@ -18,6 +18,13 @@ import numpy as np
 MIN_SEGMENT = 1e-9  # [m] shorter path segments are ignored
 
 
+def _segment_feet(point: np.ndarray, starts: np.ndarray, deltas: np.ndarray):
+    """Return per segment (start + t delta) the point's foot (k,2), its t in [0, 1] (k,) and |delta|² (k,)."""
+    len2 = np.einsum('ij,ij->i', deltas, deltas)
+    t = np.clip(np.einsum('ij,ij->i', point - starts, deltas) / np.maximum(len2, MIN_SEGMENT), 0.0, 1.0)
+    return starts + t[:, None] * deltas, t, len2
+
+
 @np.errstate(over='ignore', invalid='ignore')
 def path_ahead(path_xy: np.ndarray, leader_xy: np.ndarray, length: float) -> np.ndarray:
     """Return the polyline (k,2) of ``path_xy`` (m,2) from the point nearest the leader, ``length`` m long."""
@@ -26,11 +33,7 @@ def path_ahead(path_xy: np.ndarray, leader_xy: np.ndarray, length: float) -> np.
         return np.zeros((0, 2))
     if path.shape[0] == 1:
         return path.copy()
-    a, b = path[:-1], path[1:]
-    d = b - a
-    len2 = np.einsum('ij,ij->i', d, d)
-    t = np.clip(np.einsum('ij,ij->i', np.asarray(leader_xy, float) - a, d) / np.maximum(len2, MIN_SEGMENT), 0.0, 1.0)
-    foot = a + t[:, None] * d
+    foot, t, _ = _segment_feet(np.asarray(leader_xy, dtype=float), path[:-1], np.diff(path, axis=0))
     k = int(np.argmin(np.hypot(*(foot - leader_xy).T)))
     points = np.vstack([foot[k], path[k + 1 + int(t[k] >= 1.0):]])  # the foot may be the next vertex
     seg = np.hypot(*np.diff(points, axis=0).T)
@@ -58,9 +61,7 @@ def give_way_force(position: np.ndarray, ahead: np.ndarray, clearance: float, ga
         a, d = ahead, np.zeros((1, 2))
     else:
         a, d = ahead[:-1], np.diff(ahead, axis=0)
-    len2 = np.einsum('ij,ij->i', d, d)
-    t = np.clip(np.einsum('ij,ij->i', position - a, d) / np.maximum(len2, MIN_SEGMENT), 0.0, 1.0)
-    foot = a + t[:, None] * d
+    foot, _, len2 = _segment_feet(position, a, d)
     away = position - foot
     dist = np.hypot(away[:, 0], away[:, 1])
     k = int(np.argmin(dist))
