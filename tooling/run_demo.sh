@@ -31,9 +31,11 @@ summary="$results/$scenario/summary.json"
 mkdir -p "$results/$scenario"
 rm -f "$summary" "$results/$scenario/md_ekf_checkpoint.npz"  # a checkpoint of an earlier run is not a restart
 log="$results/$scenario/launch.log"
-# 201..232: above the workspace tests' 1..200 (tests/conftest.py), so a demo next to `make test`
+# 201..231: above the workspace tests' 1..200 (tests/conftest.py), so a demo next to `make test`
 # never shares a DDS domain with it (session 4: a demo's ground truth mixed with a test mission's).
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 201 + ($$ % 32) ))}"
+# Not 232: its port range (7400 + 250 x 232 + ...) leaves room for only a few participants, and
+# md_ekf and the monitor died at start with "Calculated port number is too high" (session 6).
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 201 + ($$ % 31) ))}"
 echo "[demo] scenario=$scenario robots=$robots real_time_factor=$rtf lockstep=$lockstep results=$results/$scenario (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, log $log)"
 args=(formation_sim mission.launch.yaml "scenario:=$scenario" "robots:=$robots" "real_time_factor:=$rtf"
       "lockstep:=$lockstep" "results_dir:=$results" "wall_timeout:=$wall_timeout" "$@")

@@ -1,4 +1,6 @@
 """JCBB data association on synthetic scenes with known truth: wrong-pairing rate, joint compatibility."""
+import itertools
+
 import numpy as np
 from scipy.stats import chi2
 
@@ -128,3 +130,87 @@ def test_a_feature_pairs_once_per_robot_or_once_per_scan():
     paired = per_robot.pairing[per_robot.pairing >= 0]
     assert np.unique(paired).size == paired.size and set(paired) == set(first.ids)
     assert per_scan.nodes < per_robot.nodes  # no branching over which view of a wall to keep
+
+
+def _reference_jcbb(cand, s_all, gates, keys):
+    """Textbook JCBB (Neira & Tardos 2001) with the same greedy seed and visiting order, joint NIS by
+    direct evaluation, no bound but the pairing count: the answer the bounded search must reproduce."""
+    levels = list(np.unique(cand.obs))
+    per_obs = [list(np.nonzero(cand.obs == o)[0]) for o in levels]
+    greedy, used = [], set()
+    for options in per_obs:
+        for c in options:
+            if keys[c] not in used and joint_nis(cand, np.array(greedy + [c]), s_all) < gates[len(greedy)]:
+                greedy.append(c)
+                used.add(keys[c])
+                break
+    best = {'hyp': list(greedy), 'nis': joint_nis(cand, np.array(greedy, dtype=int), s_all), 'nodes': 0}
+
+    def recurse(level, hyp, used):
+        best['nodes'] += 1
+        if level == len(levels):
+            nis = joint_nis(cand, np.array(hyp, dtype=int), s_all)
+            if len(hyp) > len(best['hyp']) or (len(hyp) == len(best['hyp']) and nis < best['nis']):
+                best.update(hyp=list(hyp), nis=nis)
+            return
+        for c in per_obs[level]:
+            if keys[c] not in used and joint_nis(cand, np.array(hyp + [c]), s_all) < gates[len(hyp)]:
+                recurse(level + 1, hyp + [c], used | {keys[c]})
+        if len(hyp) + len(levels) - level - 1 > len(best['hyp']):
+            recurse(level + 1, hyp, used)
+
+    recurse(0, [], frozenset())
+    return best['hyp'], best['nodes']
+
+
+def _brute_force_max_pairs(cand, s_all, gates, keys):
+    """Largest hypothesis (every prefix jointly compatible, each key once) by full enumeration."""
+    levels = list(np.unique(cand.obs))
+    per_obs = [[None] + list(np.nonzero(cand.obs == o)[0]) for o in levels]
+    best = 0
+    for choice in itertools.product(*per_obs):
+        hyp = [c for c in choice if c is not None]
+        if len(hyp) <= best or len({keys[c] for c in hyp}) < len(hyp):
+            continue
+        if all(joint_nis(cand, np.array(hyp[:k + 1]), s_all) < gates[k] for k in range(len(hyp))):
+            best = len(hyp)
+    return best
+
+
+def test_bounded_search_returns_the_textbook_jcbb_answer_with_fewer_nodes():
+    """Two lasers per robot see the same walls (one key offered twice) plus clutter, a perturbed state:
+    the bounded search returns exactly the textbook JCBB hypothesis, whose size is the brute-force
+    maximum, and explores at most a third of the textbook search's nodes."""
+    rng = np.random.default_rng(77)
+    stochastic_map = sc.synthetic_corridor_map(length=20.0, seed=3)
+    checked = nodes = reference_nodes = 0
+    for trial in range(30):
+        x = sc.formation_trajectory(2, 40).states[rng.integers(0, 40)]
+        views = [sc.observe(x, stochastic_map.features, rng) for _ in range(2)]
+        per_robot = []
+        for r in range(2):
+            parts = [views[0][r].subset(np.arange(min(3, len(views[0][r])))),
+                     views[1][r].subset(np.arange(min(3, len(views[1][r])))), sc.clutter(rng, 1)]
+            per_robot.append(FeatureSet(*(np.concatenate([getattr(p, f) for p in parts])
+                                          for f in ('types', 'params', 'covariances', 'endpoints', 'ids'))))
+        obs = stack_observations(per_robot)
+        p_r = np.diag(np.tile([0.05 ** 2, 0.05 ** 2, 0.01 ** 2], 2))
+        x_est = x + np.linalg.cholesky(p_r) @ rng.standard_normal(6)
+        cand = individual_compatibility(x_est, p_r, stochastic_map, obs)
+        if cand.obs.size == 0:
+            continue
+        res = jcbb(cand, obs, p_r, stochastic_map, max_nodes=10 ** 6)
+        s_all = candidate_covariance(cand, obs, p_r, stochastic_map)
+        levels = np.unique(cand.obs).size
+        gates = chi2.ppf(JC_PROBABILITY, 2 * np.arange(1, levels + 2))
+        keys = [(int(obs.robot[cand.obs[c]]), int(cand.feat[c])) for c in range(cand.obs.size)]
+        expected = np.full(len(obs), -1)
+        ref, ref_nodes = _reference_jcbb(cand, s_all, gates, keys)
+        expected[cand.obs[ref]] = cand.feat[ref]
+        np.testing.assert_array_equal(res.pairing, expected)
+        assert res.matched == _brute_force_max_pairs(cand, s_all, gates, keys)
+        assert not res.truncated and res.nodes <= ref_nodes
+        nodes, reference_nodes, checked = nodes + res.nodes, reference_nodes + ref_nodes, checked + 1
+    print(f'{checked} scenes: {nodes} nodes bounded, {reference_nodes} textbook')
+    assert checked >= 25
+    assert 3 * nodes <= reference_nodes
