@@ -16,6 +16,10 @@ from conftest import ROOT
 ROS2 = str(ROOT / 'tooling' / 'bin' / 'ros2')
 WALL_LIMIT = 400.0        # [s] the monitor ends the mission after this wall time (then the test fails);
                           # door_opens took 103-196 s here (the longer next to a 5-robot soak run)
+# Lockstep holds the sim for the pipeline and the controllers, so a factor above 1 only removes the
+# idle sim ticks between holds: door_opens (make demo, session 6) ran at an achieved factor of 0.79
+# with 3.0 against 0.59-0.60 with 1.0, goal reached with 0 collisions either way.
+LOCKSTEP_RTF = 3.0
 
 
 def run_mission(spawn, tmp_path: pathlib.Path, scenario: str, robots: int = 3) -> dict:
@@ -23,7 +27,8 @@ def run_mission(spawn, tmp_path: pathlib.Path, scenario: str, robots: int = 3) -
     results = tmp_path / 'results'
     proc = spawn([ROS2, 'launch', 'formation_sim', 'mission.launch.yaml', f'scenario:={scenario}',
                   f'robots:={robots}', f'results_dir:={results}', f'wall_timeout:={WALL_LIMIT:.1f}',
-                  'lockstep:=true', 'record:=false', 'figures:=false'], name=f'mission_{scenario}')
+                  'lockstep:=true', f'real_time_factor:={LOCKSTEP_RTF}', 'record:=false', 'figures:=false'],
+                 name=f'mission_{scenario}')
     try:
         code = proc.wait(timeout=WALL_LIMIT + 60)
     except Exception:  # noqa: BLE001 - report the log, the fixture kills the group

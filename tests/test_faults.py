@@ -1,7 +1,8 @@
 """Killed nodes during the running mission (issue 8), as real processes over DDS.
 
 `ros2 launch formation_sim mission.launch.yaml scenario:=door_opens robots:=3 respawn:=true` runs
-free (lockstep:=false, so an outage lasts in sim time what it lasts in wall time); the test kills one
+free (lockstep:=false) at FREE_RTF x real time (so an outage of t wall seconds lasts FREE_RTF x t in
+sim time); the test kills one
 node by PID (SIGKILL) in the corridor, before the door, and the launch restarts it RESPAWN_DELAY
 later. A watcher process (tests/fixtures/topic_watch.py) logs what arrives. These tests do not need
 the mission to reach its goal (no scenario does yet, README): they stop it after the recovery.
@@ -34,6 +35,21 @@ from conftest import ROOT, wait_for
 
 ROS2 = str(ROOT / 'tooling' / 'bin' / 'ros2')
 RESPAWN_DELAY = 5.0       # [s] launch respawn_delay
+# The free-running missions run the sim at 0.7 x real time. At 1.0 the 3-robot mission keeps 1.76 of
+# this machine's 2 cores busy (session 6; every node is its own scheduling group), so a restarted
+# Python node gets about a third of a core: 0.6 s of import CPU took 2-3 s of wall time, where on a
+# follower robot its own computer runs only that robot's two nodes. Session 6, 3 runs each, first
+# observation / first command after the new process started: 1.0 -> 0.74-2.07 s / 0.99-1.08 s,
+# 0.7 -> 0.87-1.11 s / 0.63-1.02 s, 0.5 -> 0.81-1.89 s / 0.72-0.86 s (scans come slower).
+# Sim-time durations below are converted to wall time by wall(). Lockstep runs keep 1.0: at 3.0 the
+# restart test's formation stalled 2.1 m before the goal (not investigated; test_mission's lockstep
+# runs use mission_common.LOCKSTEP_RTF).
+FREE_RTF = float(os.environ.get('FAULT_TESTS_RTF', '0.7'))
+
+
+def wall(sim_seconds: float) -> float:
+    """Return the wall time [s] of a free-running sim-time span."""
+    return sim_seconds / FREE_RTF
 REJOIN_LIMIT = 2.0        # [s] from the restarted observer's process start to its first message
 STALE_TIMEOUT = 1.0       # [s] the followers' stale_timeout (config/follower.yaml)
 RESUME_ERROR = 0.3        # [m] first leader position after an md_ekf restart vs ground truth
@@ -44,7 +60,8 @@ def start(spawn, tmp_path: pathlib.Path, name: str, lockstep: bool = False) -> s
     results = tmp_path / 'results'
     return spawn([ROS2, 'launch', 'formation_sim', 'mission.launch.yaml', 'scenario:=door_opens', 'robots:=3',
                   f'results_dir:={results}', 'wall_timeout:=300.0', 'record:=false', 'figures:=false',
-                  f'lockstep:={str(lockstep).lower()}', 'respawn:=true', f'respawn_delay:={RESPAWN_DELAY}'], name=name)
+                  f'lockstep:={str(lockstep).lower()}', f'real_time_factor:={1.0 if lockstep else FREE_RTF}',
+                  'respawn:=true', f'respawn_delay:={RESPAWN_DELAY}'], name=name)
 
 
 def lines(watcher: subprocess.Popen, topic: str) -> list[list[str]]:
@@ -117,9 +134,10 @@ def test_killed_observer_leader_keeps_localizing_and_robot_rejoins(spawn, tmp_pa
     assert wait_for(lambda: any(t > restarted for t, *_ in lines(watcher, '/robot1/observations')), 20.0)
     time.sleep(1.0)
     states = [t for t, *_ in lines(watcher, '/formation/state')]
-    during = [t for t in states if killed + 1.5 < t < restarted]
-    assert len(during) >= 2 * (restarted - killed - 1.5), (len(during), restarted - killed)  # >= 2 Hz, nominal 4
-    stale = [v for t, name, v in lines(watcher, '/diagnostics') if killed + 1.5 < t < restarted]
+    during = [t for t in states if killed + wall(1.5) < t < restarted]
+    # >= 2 Hz of sim time, nominal 4
+    assert len(during) >= 2 * FREE_RTF * (restarted - killed - wall(1.5)), (len(during), restarted - killed)
+    stale = [v for t, name, v in lines(watcher, '/diagnostics') if killed + wall(1.5) < t < restarted]
     assert any(v.startswith('observations_robot1=stale') for v in stale), stale
     back = min(t for t, *_ in lines(watcher, '/robot1/observations') if t > restarted)
     print(f'observer outage {restarted - killed:.2f} s, {len(during)} states meanwhile, '
@@ -149,7 +167,7 @@ def test_killed_md_ekf_stops_the_followers_and_resumes_from_its_checkpoint(spawn
         cmds = [(t, float(v), float(w)) for t, v, w in lines(watcher, f'/{robot}/cmd_vel')]
         # until the respawn (md_ekf cannot publish before it; a follower may get the new state a little
         # before the watcher does, so the watcher's first new state is not the bound)
-        stopped = [c for c in cmds if killed + STALE_TIMEOUT + 0.5 < c[0] < killed + RESPAWN_DELAY]
+        stopped = [c for c in cmds if killed + wall(STALE_TIMEOUT + 0.5) < c[0] < killed + RESPAWN_DELAY]
         assert stopped and all(v == 0.0 and w == 0.0 for _, v, w in stopped), (robot, stopped[:5])
         moving = [c for c in cmds if c[0] > resumed + 1.0 and (c[1] != 0.0 or c[2] != 0.0)]
         assert moving, f'{robot} did not drive again after md_ekf came back'
@@ -182,7 +200,7 @@ def test_killed_follower_controller_robot_stops_by_command_timeout_and_rejoins(s
     time.sleep(1.0)
     # 0.5 s command timeout + braking at the Pioneer's 0.5 m/s^2 from at most 0.7 m/s: 1.9 s
     still = [(t, float(v), float(w)) for t, v, w in lines(watcher, '/robot1/ground_truth')
-             if killed + 2.0 < t < restarted]
+             if killed + wall(2.0) < t < restarted]
     assert still and all(abs(v) < 1e-6 and abs(w) < 1e-6 for _, v, w in still), still[:5]
     back = min(t for t, *_ in lines(watcher, '/robot1/cmd_vel') if t > restarted)
     print(f'controller outage {restarted - killed:.2f} s, first command {back - restarted:.2f} s after the new '

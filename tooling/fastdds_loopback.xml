@@ -36,12 +36,24 @@
           <transport_id>formation_loopback_udp</transport_id>
         </userTransports>
         <builtin>
-          <!-- Announce every 0.5 s (default 3 s): a newcomer then sees running
-               nodes within ~0.1 s instead of up to 3 s. Loopback only, so cheap. -->
+          <!-- A restarted node must be matched fast (issue 8: rejoin within 2 s).
+               Initial announcements 10 x 50 ms (default 5 x 100 ms), then every
+               0.2 s (default 3 s; 0.5 s until session 6). Measured in session 6,
+               tests/test_faults.py: the restarted follower controller's first
+               command reached the watcher 1.9-2.0 s after its process started
+               with 0.5 s, 0.7-0.9 s with these values (it had published at
+               ~1.0 s: the rest was discovery). Loopback only, so cheap. -->
           <discovery_config>
+            <initialAnnouncements>
+              <count>10</count>
+              <period>
+                <sec>0</sec>
+                <nanosec>50000000</nanosec>
+              </period>
+            </initialAnnouncements>
             <leaseAnnouncement>
               <sec>0</sec>
-              <nanosec>500000000</nanosec>
+              <nanosec>200000000</nanosec>
             </leaseAnnouncement>
           </discovery_config>
           <metatrafficUnicastLocatorList>

@@ -26,7 +26,7 @@ if [[ -z "$total" || "$total" -eq 0 ]]; then
   exit 1
 fi
 
-python -m pytest tests -p no:cacheprovider --strict-markers -ra
+python -m pytest tests -p no:cacheprovider --strict-markers -ra --durations=20
 rc=$?
 if [[ "$rc" -eq 5 ]]; then
   echo "workspace tests: none collected" >&2

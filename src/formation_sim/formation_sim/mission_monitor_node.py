@@ -82,6 +82,16 @@ def _yaw(q) -> float:
     return float(math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z)))
 
 
+def publish_time(info: dict) -> float:
+    """Return when the publisher sent a message [s, system clock] (DDS source timestamp), else now.
+
+    Both ends of the leader cycle are taken on the publishers' side, so the monitor's own
+    scheduling (how long its executor takes to get to a message) does not enter the measurement.
+    """
+    stamp = info.get('source_timestamp') if isinstance(info, dict) else None
+    return stamp * 1e-9 if stamp else time.time()
+
+
 class MissionMonitor(Node):
     """Record the mission, decide its outcome and write the results."""
 
@@ -225,20 +235,20 @@ class MissionMonitor(Node):
         out[2] = p0[2] + w * math.remainder(p1[2] - p0[2], 2 * math.pi)
         return out
 
-    def on_leader_scan(self, msg: LaserScan) -> None:
-        """Note when each leader scan arrived (start of the leader cycle, wall clock)."""
+    def on_leader_scan(self, msg: LaserScan, info: dict) -> None:
+        """Note when each leader scan was published (start of the leader cycle, system clock)."""
         t = round(_stamp_s(msg.header.stamp), 3)
-        self.scan_wall[t] = time.monotonic()
+        self.scan_wall[t] = publish_time(info)
         self.scan_stamps.add(t)
         if len(self.scan_wall) > 100:
             for key in sorted(self.scan_wall)[:50]:
                 del self.scan_wall[key]
 
-    def on_local_grid(self, msg: OccupancyGrid) -> None:
+    def on_local_grid(self, msg: OccupancyGrid, info: dict) -> None:
         """End of the leader cycle: the local risk map of a scan stamp was planned on (scan → plan latency)."""
         start = self.scan_wall.get(round(_stamp_s(msg.header.stamp), 3))
         if start is not None:
-            self.cycle_ms.append(1e3 * (time.monotonic() - start))
+            self.cycle_ms.append(1e3 * (publish_time(info) - start))
 
     def on_state(self, msg: FormationState) -> None:
         """Queue a state for scoring once ground truth covers its stamp."""
@@ -472,8 +482,9 @@ class MissionMonitor(Node):
             'leader_cycle_ms': {'median': float(np.median(cycle)) if cycle.size else None,
                                 'p99': float(np.percentile(cycle, 99)) if cycle.size else None,
                                 'samples': int(cycle.size),
-                                'what': 'wall time from the leader scan reaching the monitor to the local risk map '
-                                        'of that scan stamp (extraction, gather, MD-EKF, fusion, local map, plan, DDS)'},
+                                'what': 'wall time from the sim publishing the leader scan to the local planner '
+                                        'publishing the local risk map of that scan stamp (DDS source timestamps: '
+                                        'extraction, gather, MD-EKF, fusion, local map, plan, DDS)'},
             'md_ekf_stage_ms': stage, 'local_planner_cycle_ms': self.local_cycle,
             # compute only (no extraction, no DDS): md_ekf's whole update plus the local planner's cycle
             'leader_compute_ms': {

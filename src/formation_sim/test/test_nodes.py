@@ -335,3 +335,12 @@ def test_mission_monitor_starts_without_a_goal_parameter_and_rejects_a_bad_one(t
     assert 'not initialized' not in err and 'Traceback' not in err, err[-2000:]
     bad = run_node('formation_sim.mission_monitor_node', '-p', 'world:=office_door_opens', '-p', 'goal:=[1.0, nan]')
     assert bad.returncode == 2 and 'parameter goal' in one_line(bad.stderr)
+
+
+def test_leader_cycle_ends_are_the_publishers_source_timestamps():
+    """The monitor times the leader cycle with DDS source timestamps (its own scheduling left out)."""
+    from formation_sim.mission_monitor_node import publish_time
+    assert publish_time({'source_timestamp': 1_797_000_000_250_000_000}) == pytest.approx(1_797_000_000.25)
+    before = time.time()
+    assert before <= publish_time({'source_timestamp': 0}) <= time.time()  # no timestamp: now
+    assert before <= publish_time(None) <= time.time()
