@@ -16,10 +16,12 @@ from conftest import ROOT
 ROS2 = str(ROOT / 'tooling' / 'bin' / 'ros2')
 WALL_LIMIT = 400.0        # [s] the monitor ends the mission after this wall time (then the test fails);
                           # door_opens took 103-196 s here (the longer next to a 5-robot soak run)
-# Lockstep holds the sim for the pipeline and the controllers, so a factor above 1 only removes the
-# idle sim ticks between holds: door_opens (make demo, session 6) ran at an achieved factor of 0.79
-# with 3.0 against 0.59-0.60 with 1.0, goal reached with 0 collisions either way.
-LOCKSTEP_RTF = 3.0
+# Real-time factor of the lockstep runs. Lockstep holds the sim for the pipeline and the controllers,
+# so a factor above 1 only removes idle sim ticks between holds (door_opens 117 -> 83 s wall at 3.0,
+# door_risky_short 217 -> 80 s), but it is not equivalent: between holds the sim steps faster than
+# the followers take in their scans, and in a fresh-clone `make test` (session 6) both missions
+# collided at 3.0 (door_opens t = 52.5 s, door_risky_short t = 45.5 s). So 1.0.
+LOCKSTEP_RTF = 1.0
 
 
 def run_mission(spawn, tmp_path: pathlib.Path, scenario: str, robots: int = 3) -> dict:
