@@ -60,9 +60,12 @@ def ros_env(ros_env):
 
 def test_fuzzed_topics_crash_no_node_and_outputs_stay_valid(spawn, ros_env, tmp_path):
     t0 = time.monotonic()
+    # Half real time: the mission must outlast the fuzzer. In a fresh-clone `make test` (session 6)
+    # door_opens reached its goal at 90 s of sim time (85 s wall), the launch ended with the monitor,
+    # and the fuzzer, done at 122 s, found every node gone.
     launch = spawn(['ros2', 'launch', 'formation_sim', 'mission.launch.yaml', 'scenario:=door_opens',
                     f'robots:={ROBOTS}', 'record:=false', 'figures:=false', f'results_dir:={tmp_path}/results',
-                    'timeout:=3000', 'stop_on_collision:=false'], name='mission')
+                    'timeout:=3000', 'stop_on_collision:=false', 'real_time_factor:=0.5'], name='mission')
     report_path = tmp_path / 'fuzz.json'
     result = run([sys.executable, str(ROOT / 'tooling' / 'fuzz_topics.py'), '--out', str(report_path),
                   '--messages', str(MESSAGES), '--duration', str(DURATION), '--robots', str(ROBOTS),
