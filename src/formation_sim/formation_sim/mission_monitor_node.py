@@ -407,8 +407,8 @@ class MissionMonitor(Node):
                                        'lockstep_timeouts': int(values['lockstep_timeouts']),
                                        'achieved_real_time_factor': float(values['achieved_real_time_factor']),
                                        'control_timeouts': int(values.get('control_timeouts', 0))}
-            except ValueError:
-                continue
+            except (ValueError, KeyError):  # a malformed status (fuzzer, session 6: a 'sim' status without
+                continue                    # lockstep_timeouts ended the monitor and the mission)
 
     def on_tick(self) -> None:
         """Print progress and decide whether the mission is over."""

@@ -344,3 +344,23 @@ def test_leader_cycle_ends_are_the_publishers_source_timestamps():
     before = time.time()
     assert before <= publish_time({'source_timestamp': 0}) <= time.time()  # no timestamp: now
     assert before <= publish_time(None) <= time.time()
+
+
+def test_mission_monitor_skips_malformed_diagnostics():
+    """A status with missing or non-numeric values is skipped; the others still count."""
+    import collections
+    import types
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from formation_sim.mission_monitor_node import MissionMonitor
+    monitor = types.SimpleNamespace(diag_cycle_ms=[], stage_ms=collections.defaultdict(list),
+                                    local_cycle={'median': None, 'p99': None}, diag_dropped=0, sim_timing={})
+
+    def status(name, **values):
+        return DiagnosticStatus(name=name, values=[KeyValue(key=k, value=v) for k, v in values.items()])
+    msg = DiagnosticArray(status=[status('sim', lockstep_waits='3'),                     # lockstep_timeouts missing
+                                  status('formation_planning/local_planner', cycle_ms_median='5.0'),  # no p99
+                                  status('relay', messages_dropped='many'),
+                                  status('relay2', messages_dropped='7')])
+    MissionMonitor.on_diagnostics(monitor, msg)
+    assert monitor.sim_timing == {} and monitor.local_cycle['p99'] is None
+    assert monitor.diag_dropped == 7
