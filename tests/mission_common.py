@@ -62,7 +62,8 @@ def mission(spawn, tmp_path: pathlib.Path, scenario: str) -> dict:
 def check_common(summary: dict) -> None:
     """Goal reached, no collision, states scored."""
     brief = {k: summary[k] for k in ('outcome', 'collisions', 'mission_time_s', 'wall_time_s', 'replans',
-                                     'nees_below_upper_fraction', 'position_rmse_m', 'max_waypoint_jump')}
+                                     'nees_below_upper_fraction', 'position_rmse_m', 'max_waypoint_jump',
+                                     'collision_events')}
     assert summary['goal_reached'], brief
     assert summary['collisions'] == 0, brief
     assert summary['filter'] == 'md_ekf'

@@ -32,6 +32,7 @@ import time
 import numpy as np
 
 from conftest import ROOT, wait_for
+from mission_common import LOCKSTEP_RTF
 
 ROS2 = str(ROOT / 'tooling' / 'bin' / 'ros2')
 RESPAWN_DELAY = 5.0       # [s] launch respawn_delay
@@ -41,26 +42,30 @@ RESPAWN_DELAY = 5.0       # [s] launch respawn_delay
 # follower robot its own computer runs only that robot's two nodes. Session 6, 3 runs each, first
 # observation / first command after the new process started: 1.0 -> 0.74-2.07 s / 0.99-1.08 s,
 # 0.7 -> 0.87-1.11 s / 0.63-1.02 s, 0.5 -> 0.81-1.89 s / 0.72-0.86 s (scans come slower).
-# Sim-time durations below are converted to wall time by wall(). Lockstep runs keep 1.0: at 3.0 the
-# restart test's formation stalled 2.1 m before the goal (not investigated; test_mission's lockstep
-# runs use mission_common.LOCKSTEP_RTF).
+# Sim-time durations below are converted to wall time by wall(). Lockstep runs use
+# mission_common.LOCKSTEP_RTF (1.0; at 3.0 the restart test's formation also stalled 2.1 m before the
+# goal, not investigated).
 FREE_RTF = float(os.environ.get('FAULT_TESTS_RTF', '0.7'))
+REJOIN_LIMIT = 2.0        # [s] from the restarted observer's process start to its first message
+STALE_TIMEOUT = 1.0       # [s] the followers' stale_timeout (config/follower.yaml)
+RESUME_ERROR = 0.3        # [m] first leader position after an md_ekf restart vs ground truth
+WATCH = [sys.executable, str(ROOT / 'tests' / 'fixtures' / 'topic_watch.py')]
+# FAULT_TESTS_RECORD=true records every topic into <tmp_path>/results/door_opens/mission.mcap, to look
+# into a failure (off by default: the recorder is one more busy process).
+RECORD = 'true' if os.environ.get('FAULT_TESTS_RECORD', '').lower() in ('1', 'true') else 'false'
 
 
 def wall(sim_seconds: float) -> float:
     """Return the wall time [s] of a free-running sim-time span."""
     return sim_seconds / FREE_RTF
-REJOIN_LIMIT = 2.0        # [s] from the restarted observer's process start to its first message
-STALE_TIMEOUT = 1.0       # [s] the followers' stale_timeout (config/follower.yaml)
-RESUME_ERROR = 0.3        # [m] first leader position after an md_ekf restart vs ground truth
-WATCH = [sys.executable, str(ROOT / 'tests' / 'fixtures' / 'topic_watch.py')]
 
 
 def start(spawn, tmp_path: pathlib.Path, name: str, lockstep: bool = False) -> subprocess.Popen:
     results = tmp_path / 'results'
     return spawn([ROS2, 'launch', 'formation_sim', 'mission.launch.yaml', 'scenario:=door_opens', 'robots:=3',
-                  f'results_dir:={results}', 'wall_timeout:=300.0', 'record:=false', 'figures:=false',
-                  f'lockstep:={str(lockstep).lower()}', f'real_time_factor:={1.0 if lockstep else FREE_RTF}',
+                  f'results_dir:={results}', 'wall_timeout:=300.0', f'record:={RECORD}', 'figures:=false',
+                  f'lockstep:={str(lockstep).lower()}',
+                  f'real_time_factor:={LOCKSTEP_RTF if lockstep else FREE_RTF}',
                   'respawn:=true', f'respawn_delay:={RESPAWN_DELAY}'], name=name)
 
 
@@ -220,7 +225,8 @@ def test_mission_completes_after_a_follower_controller_restart(spawn, tmp_path):
     except subprocess.TimeoutExpired:
         raise AssertionError('mission did not end\n' + launch.log_path.read_text()[-3000:]) from None
     summary = json.loads((tmp_path / 'results' / 'door_opens' / 'summary.json').read_text())
-    brief = {k: summary.get(k) for k in ('outcome', 'collisions', 'mission_time_s', 'wall_time_s', 'min_clearance_m')}
+    brief = {k: summary.get(k) for k in ('outcome', 'collisions', 'mission_time_s', 'wall_time_s', 'min_clearance_m',
+                                         'collision_events')}
     print(f'controller outage {restarted - killed:.2f} s (wall); {brief}')
     assert summary['goal_reached'], brief
     assert summary['collisions'] == 0, brief

@@ -10,9 +10,24 @@ export ROS_DOMAIN_ID=$(( 100 + ($$ % 60) ))
 export PYTHONDONTWRITEBYTECODE=1
 export MPLBACKEND=Agg
 
-colcon test --event-handlers console_cohesion+ summary+ --return-code-on-test-failure \
-  2>&1 | grep -v "doesn't contain any 'local_setup"
-colcon_rc=${PIPESTATUS[0]}
+# Two colcon runs side by side, one per core: one run tests the packages in dependency order
+# (formation_control 83 s, then formation_localization 54 s, then the rest), although no package's
+# tests need another's. Each run has its own log directory; every package's node tests use their own
+# ROS_DOMAIN_IDs (README, Tests).
+colcon_group() {
+  local name="$1"; shift
+  colcon --log-base "log/test_$name" test --packages-select "$@" \
+    --event-handlers console_cohesion+ summary+ --return-code-on-test-failure \
+    2>&1 | grep -v "doesn't contain any 'local_setup"
+  return "${PIPESTATUS[0]}"
+}
+colcon_group a formation_msgs formation_control formation_planning &
+group_a=$!
+colcon_group b formation_localization formation_sim
+rc_b=$?
+wait "$group_a"
+rc_a=$?
+colcon_rc=$(( rc_a || rc_b ))
 summary="$(colcon test-result --verbose 2>&1)"
 result_rc=$?
 echo "$summary"

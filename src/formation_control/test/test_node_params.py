@@ -59,7 +59,7 @@ def test_yaml_declares_the_node_parameters_with_the_code_defaults(module, config
 
 
 def _run(module: str, *ros_args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(90 + os.getpid() % 10))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(92 + os.getpid() % 8))  # 92..99: not the sim tests' 91
     cmd = [sys.executable, '-c', f'from formation_control.{module} import main; main()', '--ros-args', *ros_args]
     return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=30)
 

@@ -177,10 +177,11 @@ def _brute_force_max_pairs(cand, s_all, gates, keys):
     return best
 
 
-def test_jcbb_returns_the_textbook_answer_and_the_largest_hypothesis():
+def test_bounded_search_returns_the_textbook_jcbb_answer_with_fewer_nodes():
     """Two lasers per robot see the same walls (one key offered twice) plus clutter, a perturbed state:
-    without a node limit the search returns exactly the textbook JCBB hypothesis (a direct
-    re-implementation), whose size is the brute-force maximum."""
+    without a node limit the bounded search returns exactly the textbook JCBB hypothesis (a direct
+    re-implementation), whose size is the brute-force maximum, and explores at most a third of the
+    textbook search's nodes (the bound counts a key offered twice once)."""
     rng = np.random.default_rng(77)
     stochastic_map = sc.synthetic_corridor_map(length=20.0, seed=3)
     checked = nodes = reference_nodes = 0
@@ -209,7 +210,8 @@ def test_jcbb_returns_the_textbook_answer_and_the_largest_hypothesis():
         expected[cand.obs[ref]] = cand.feat[ref]
         np.testing.assert_array_equal(res.pairing, expected)
         assert res.matched == _brute_force_max_pairs(cand, s_all, gates, keys)
-        assert not res.truncated
+        assert not res.truncated and res.nodes <= ref_nodes
         nodes, reference_nodes, checked = nodes + res.nodes, reference_nodes + ref_nodes, checked + 1
-    print(f'{checked} scenes: {nodes} nodes, {reference_nodes} in the textbook search')
+    print(f'{checked} scenes: {nodes} nodes bounded, {reference_nodes} textbook')
     assert checked >= 25
+    assert 3 * nodes <= reference_nodes

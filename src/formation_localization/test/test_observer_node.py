@@ -34,8 +34,9 @@ TRUE_LINES = np.array([[3.0, 0.0], [2.0, math.pi / 2]])
 
 
 def _domain_id() -> int:
-    """Return a ROS_DOMAIN_ID unlikely to collide with other tests running now (101..230)."""
-    return 101 + (os.getpid() * 17) % 130
+    """Return a ROS_DOMAIN_ID unlikely to collide with other tests running now (140..229: not the
+    planning tests' 113, which may run at the same time, README Tests)."""
+    return 140 + (os.getpid() * 17) % 90
 
 
 def _scan(stamp_sec: int, rng: np.random.Generator) -> LaserScan:

@@ -20,6 +20,10 @@ local_planner:
                             # down the middle of a 3 m corridor (0.9: a path 0.5 m off the middle, the door
                             # trigger missed) [m]
     clearance_weight: 2.0   # cost factor 1 + 2 at the footprint edge, 1 from clearance_radius (0: off) [1]
+    teammate_radius: 1.4    # the path keeps off teammates: cells nearer a teammate's centre cost more [m]
+    teammate_weight: 2.0    # cost factor 1 + 2 at a teammate's centre, 1 from teammate_radius (0: off) [1]
+    teammate_waypoint_radius: 0.9  # a waypoint within 0.9 m of a teammate's centre (two 0.4 m discs + 0.1)
+                                   # is no target while another reachable one is (0: off) [m]
     seen_probability: 0.9   # cells with free-space evidence in >= 90 % of pose samples take the observed risk
     obstacle_risk: 0.25     # risk > 0.25 -> obstacle (eq. 16 cost inf); a certain wall on a cell border gives 0.5 + 0.5
     waypoint_spacing: 0.5   # global path -> waypoints [m]

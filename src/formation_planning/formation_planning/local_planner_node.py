@@ -1,6 +1,8 @@
 """local_planner node: leader-centric local risk map, probabilistic FOV, eq. 15-16 local path (paper 3.3).
 
-Runs once per /formation/fused_features message. Publishes the local path in map (for the
+Runs once per /formation/fused_features message, with the /formation/state of the same stamp (the
+fused features are in the leader frame of that state; a message that arrives before its state
+waits for it). Publishes the local path in map (for the
 leader controller), the local risk map in robot0/base_link, and its status on
 /planning/local_status. On a dead end it publishes its observed memory on
 /planning/observed_risk_map (map frame, NaN = never seen) and a /planning/replan_request.
@@ -29,6 +31,7 @@ from formation_planning.ros_common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, 
                                            path_msg, path_xy, percentile_ms, risk_from_msg, risk_map_msg, run)
 
 TIMING_WINDOW = 200  # recent cycles kept for median / p99 [1]
+STATE_BUFFER = 8  # recent states kept by stamp, to pair fused features with their own state [1]
 MAX_PATH_LENGTH = 1.0e4  # longest global path accepted [m] (the 250 m loop 40 times)
 MAX_FEATURE_DISTANCE = 100.0  # fused features are observed (<= 8 m laser + formation); beyond: garbage [m]
 
@@ -74,6 +77,13 @@ class LocalPlannerNode(Node):
                                            'cells nearer an obstacle than this cost more [m]')),
             clearance_weight=float(declare(self, 'clearance_weight', d.clearance_weight,
                                            'extra cost factor at the footprint edge (0: off) [1]')),
+            teammate_radius=float(declare(self, 'teammate_radius', d.teammate_radius,
+                                          "cells nearer a teammate's centre than this cost more [m]")),
+            teammate_weight=float(declare(self, 'teammate_weight', d.teammate_weight,
+                                          "extra cost factor at a teammate's centre (0: off) [1]")),
+            teammate_waypoint_radius=float(declare(
+                self, 'teammate_waypoint_radius', d.teammate_waypoint_radius,
+                "a waypoint this near a teammate's centre is no target (0: off) [m]")),
             target_tie=float(declare(self, 'target_tie', d.target_tie,
                                      'waypoints within this of the least cost-to-go: the furthest is the target [m]')),
             seed=int(declare(self, 'seed', d.seed, 'sampling seed')))
@@ -101,7 +111,11 @@ class LocalPlannerNode(Node):
                   (math.isfinite(p.target_tie) and p.target_tie >= 0, 'target_tie >= 0'),
                   (self.dead_end_cycles >= 1, 'dead_end_cycles >= 1'),
                   (math.isfinite(p.clearance_weight) and p.clearance_weight >= 0 and math.isfinite(p.clearance_radius),
-                   'clearance_weight >= 0, clearance_radius finite')]
+                   'clearance_weight >= 0, clearance_radius finite'),
+                  (math.isfinite(p.teammate_weight) and p.teammate_weight >= 0 and math.isfinite(p.teammate_radius)
+                   and p.teammate_radius >= 0 and math.isfinite(p.teammate_waypoint_radius)
+                   and p.teammate_waypoint_radius >= 0,
+                   'teammate_weight >= 0, teammate_radius and teammate_waypoint_radius >= 0 and finite')]
         for ok, what in checks:
             if not ok:
                 raise ConfigError(f'bad parameter: need {what}')
@@ -121,10 +135,17 @@ class LocalPlannerNode(Node):
         self.leader: np.ndarray | None = None
         self.rel_poses = np.zeros((1, 3))
         self.rel_cov = np.zeros((3, 3))
+        # (leader, rel_poses, rel_cov) by state stamp [ns]: md_ekf publishes a state and then the fused
+        # features of the same stamp on another topic, and the features may be taken first. With the
+        # previous state's leader pose (0.25 s older) the features of a turning leader were rotated into
+        # the map (0.23 rad in a door), and the memory kept the phantom walls across the corridor.
+        self.states: collections.OrderedDict[int, tuple] = collections.OrderedDict()
+        self.pending: FeatureObservations | None = None  # fused features waiting for their state
         self.last_replan = -math.inf
         self.timings: collections.deque[float] = collections.deque(maxlen=TIMING_WINDOW)
         self.stats = {'cycles': 0, 'rejected': 0, 'last_rejection': '', 'skipped_no_state': 0,
-                      'dead_ends': 0, 'replan_requests': 0, 'last_reason': '', 'target_waypoint': -1}
+                      'dead_ends': 0, 'replan_requests': 0, 'last_reason': '', 'target_waypoint': -1,
+                      'features_before_state': 0, 'skipped_unpaired': 0}
 
     def _reject(self, what: str, exc: Exception) -> None:
         """Count and warn about a malformed message (state is kept)."""
@@ -153,6 +174,13 @@ class LocalPlannerNode(Node):
             self._reject('formation state', exc)
             return
         self.leader, self.rel_poses, self.rel_cov = x[:3].copy(), rel, rel_cov
+        key = stamp_ns(msg.header)
+        self.states[key] = (self.leader, rel, rel_cov)
+        while len(self.states) > STATE_BUFFER:
+            self.states.popitem(last=False)
+        if self.pending is not None and stamp_ns(self.pending.header) == key:
+            features, self.pending = self.pending, None
+            self.on_fused_features(features)
 
     def on_global_path(self, msg: Path) -> None:
         """Take the global path's points as waypoints."""
@@ -182,6 +210,19 @@ class LocalPlannerNode(Node):
         if self.leader is None:
             self.stats['skipped_no_state'] += 1
             return
+        key = stamp_ns(msg.header)
+        paired = self.states.get(key)
+        if paired is None:
+            if self.pending is not None:  # the waiting features' state never came (rejected or lost)
+                self.stats['skipped_unpaired'] += 1
+                self.pending = None
+            if key < next(reversed(self.states), -1):  # older than the last state: its own will not come
+                self.stats['skipped_unpaired'] += 1
+                return
+            self.stats['features_before_state'] += 1
+            self.pending = msg
+            return
+        leader, rel_poses, rel_cov = paired
         try:
             if msg.header.frame_id != self.leader_frame:
                 raise ValueError(f'frame {msg.header.frame_id!r} is not {self.leader_frame}')
@@ -190,7 +231,7 @@ class LocalPlannerNode(Node):
                     > MAX_FEATURE_DISTANCE:
                 raise ValueError(f'a fused feature lies beyond {MAX_FEATURE_DISTANCE} m of the leader')
             t0 = time.perf_counter()
-            result = self.planner.update(self.leader, features, self.rel_poses, self.rel_cov)
+            result = self.planner.update(leader, features, rel_poses, rel_cov)
         except ValueError as exc:
             self._reject('fused features', exc)
             return
@@ -262,6 +303,11 @@ class LocalPlannerNode(Node):
         values['cycle_ms_p99'] = round(percentile_ms(list(self.timings), 99), 2)
         level = DiagnosticStatus.WARN if (self.stats['rejected'] or self.stats['dead_ends']) else DiagnosticStatus.OK
         self.diag_pub.publish(diagnostics_msg(self, level, self.stats['last_reason'] or 'ok', values))
+
+
+def stamp_ns(header: Header) -> int:
+    """Return a header's stamp [ns]."""
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -147,3 +147,20 @@ def test_clearance_cost_decays_from_the_footprint_edge():
     assert k[10, 12] == pytest.approx(1.0 + 2.0 * (0.9 - 0.6) / 0.55)
     assert np.all(k[:, 18:] == 1.0)            # >= 0.9 m: unchanged
     assert np.all(clearance_cost(wall, 0.05, 0.35, 0.9, 0.0) == 1.0)  # off
+
+
+def test_total_cost_limit_keeps_the_costs_within_it_and_expands_nothing_beyond():
+    """The bounded search (the path search to one target) agrees with the full one up to its limit."""
+    from formation_planning.core.local_planner import total_cost
+    rng = np.random.default_rng(5)
+    cost = 1.0 / (1.0 - rng.uniform(0.0, 0.6, (40, 50)))
+    cost[rng.uniform(size=cost.shape) < 0.1] = np.inf
+    start = (20, 25)
+    cost[start] = 1.0
+    full, _ = total_cost(cost, start, 0.1)
+    limit = float(np.nanmedian(full[np.isfinite(full)])) / 0.1       # [cells x cost]: about half the cells
+    bounded, _ = total_cost(cost, start, 0.1, limit=limit)
+    within = full <= limit * 0.1
+    assert 0.3 < within.mean() < 0.7
+    np.testing.assert_allclose(bounded[within], full[within])
+    assert np.all(np.isinf(bounded[~within]))

@@ -128,3 +128,46 @@ def test_pipeline_and_bad_messages(ros):
         for n in nodes + [probe]:
             ex.remove_node(n)
             n.destroy_node()
+
+
+def test_local_planner_pairs_fused_features_with_the_state_of_their_stamp(ros):
+    """Fused features taken before their state wait for it; the planner never mixes stamps."""
+    node = LocalPlannerNode(context=ros)
+    seen = []
+    node.planner.update = lambda leader, *rest: seen.append(leader.copy()) or node.planner.__class__.update(
+        node.planner, leader, *rest)
+
+    def stamped(msg, t):
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), int(round((t % 1) * 1e9))
+        return msg
+
+    def state(t, x):
+        st = FormationState()
+        st.state = [x, 0.0, 0.3 * x, -1.3, 0.75, 0.0, -1.3, -0.75, 0.0]
+        st.covariance = (np.eye(9) * 1e-4).ravel().tolist()
+        return stamped(st, t)
+
+    def fused(t):
+        msg = FeatureObservations()
+        msg.header.frame_id = 'robot0/base_link'
+        msg.features = feature_msgs_from_set(segment_lines([(-4.0, 1.475, 5.0, 1.475)]))
+        return stamped(msg, t)
+    try:
+        node.on_state(state(0.75, 0.0))
+        node.on_fused_features(fused(1.0))                # before its state: waits
+        assert node.stats['features_before_state'] == 1 and not seen
+        node.on_state(state(1.0, 1.0))                    # its state: the cycle runs with it
+        assert len(seen) == 1 and seen[0][0] == 1.0 and seen[0][2] == pytest.approx(0.3)
+        node.on_state(state(1.25, 2.0))
+        node.on_fused_features(fused(1.25))               # after its state: at once, with it
+        assert len(seen) == 2 and seen[1][0] == 2.0
+        node.on_fused_features(fused(1.5))                # its state is lost ...
+        node.on_fused_features(fused(1.75))               # ... the next features replace it
+        node.on_state(state(1.75, 3.0))
+        assert [s[0] for s in seen] == [1.0, 2.0, 3.0] and node.stats['skipped_unpaired'] == 1
+        node.on_fused_features(fused(1.5))                # older than the last state, its own lost: dropped
+        assert len(seen) == 3 and node.stats['skipped_unpaired'] == 2 and node.pending is None
+        node.on_fused_features(fused(1.0))                # late, but its state is still kept: paired
+        assert len(seen) == 4 and seen[3][0] == 1.0
+    finally:
+        node.destroy_node()

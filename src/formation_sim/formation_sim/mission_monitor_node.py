@@ -52,6 +52,7 @@ SENSOR_QOS = qos_profile_sensor_data
 TRUTH_BUFFER = 200            # ground-truth poses kept per robot (10 s at 20 Hz)
 PENDING_STATES = 50           # states waiting for ground truth to cover their stamp
 ROBOT_RADIUS = 0.4            # sim collision disc [m] (min_clearance_m is disc to wall)
+MAX_COLLISION_EVENTS = 20     # collisions described in summary.json (the count goes on) [1]
 SHORTCUT_JUMP = 10            # a target waypoint this many waypoints past the previous one is a shortcut [1]
 LOCAL_PATH_HISTORY = 400      # local paths kept for the figure
 LAP_PATH_SPACING = 0.25       # point spacing of a lap-mode leg path [m] (the local planner decimates to 0.5 m)
@@ -140,6 +141,7 @@ class MissionMonitor(Node):
         self.samples: list[dict] = []
         self.trajectories: dict[str, list[list[float]]] = {r: [] for r in self.robot_ids}
         self.collisions = 0
+        self.collision_events: list[dict] = []  # what each collision was with (contact_gaps at the time)
         self.replans = 0
         self.risk_threshold = float('nan')
         self.mission_state = -1
@@ -302,8 +304,21 @@ class MissionMonitor(Node):
         })
 
     def on_collisions(self, msg: UInt32) -> None:
-        """Track the simulator's collision count."""
-        self.collisions = max(self.collisions, int(msg.data))
+        """Track the simulator's collision count; note the smallest gaps when it grows (what was hit)."""
+        count = int(msg.data)
+        if count > self.collisions and len(self.collision_events) < MAX_COLLISION_EVENTS:
+            names = [r for r in self.robot_ids if self.truth[r]]
+            positions = np.array([self.latest_truth(r)[:2] for r in names]).reshape(-1, 2)
+            # doors as open (their state is the sim's), as for min_clearance_m
+            segments = self.world.static_segments(self.now_s(), {d.name: True for d in self.world.doors})
+            gaps = evaluation.contact_gaps(names, positions, segments, ROBOT_RADIUS)
+            self.collision_events.append({
+                't': self.now_s(), 'count': count,
+                'positions': {r: [round(float(v), 3) for v in p] for r, p in zip(names, positions)},
+                'smallest_gaps_m': [[a, b, round(g, 3)] for a, b, g in gaps[:3]]})
+            self.get_logger().error(f'collision {count} at t={self.now_s():.2f} s; smallest gaps '
+                                    + ', '.join(f'{a}-{b} {g:.3f} m' for a, b, g in gaps[:3]))
+        self.collisions = max(self.collisions, count)
 
     def on_status(self, msg: MissionStatus) -> None:
         """Track replans, the chosen threshold and the global planner's state."""
@@ -468,7 +483,8 @@ class MissionMonitor(Node):
         return {
             'scenario': self.scenario, 'world': self.world.name, 'robots': len(self.robot_ids),
             'goal_reached': self.outcome == 'goal_reached', 'outcome': self.outcome,
-            'collisions': self.collisions, 'min_clearance_m': float(min(clear)) if clear else None,
+            'collisions': self.collisions, 'collision_events': self.collision_events,
+            'min_clearance_m': float(min(clear)) if clear else None,
             'mission_time_s': self.end_time or self.now_s(), 'wall_time_s': time.monotonic() - self.wall_start,
             'path_length_m': evaluation.path_length(leader_path), 'replans': self.replans,
             'replan_points': self.replan_points,

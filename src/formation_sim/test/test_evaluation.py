@@ -72,3 +72,13 @@ def test_distances_length_and_clearance():
     assert evaluation.path_length(np.array([[0, 0], [3, 4], [3, 5]])) == pytest.approx(6.0)
     assert evaluation.path_length(np.zeros((1, 2))) == 0.0
     assert evaluation.min_clearance(np.zeros((0, 2)), segments, 0.4) == math.inf
+
+
+def test_contact_gaps_name_the_wall_and_the_pair_in_contact():
+    wall = np.array([[0.0, 1.0, 10.0, 1.0]])                     # y = 1
+    names = ['robot0', 'robot1', 'robot2']
+    positions = np.array([[1.0, 0.55], [5.0, -2.0], [5.7, -2.0]])  # robot0 0.05 from the wall, 1 and 2 overlapping
+    gaps = evaluation.contact_gaps(names, positions, wall, 0.4)
+    assert gaps[0][:2] == ('robot1', 'robot2') and gaps[0][2] == pytest.approx(0.7 - 0.8)
+    assert gaps[1][:2] == ('robot0', 'wall') and gaps[1][2] == pytest.approx(0.45 - 0.4)
+    assert len(gaps) == 3 + 3 and [g[2] for g in gaps] == sorted(g[2] for g in gaps)

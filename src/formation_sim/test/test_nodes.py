@@ -364,3 +364,27 @@ def test_mission_monitor_skips_malformed_diagnostics():
     MissionMonitor.on_diagnostics(monitor, msg)
     assert monitor.sim_timing == {} and monitor.local_cycle['p99'] is None
     assert monitor.diag_dropped == 7
+
+
+def test_mission_monitor_describes_what_a_collision_was_with():
+    """A growing /sim/collisions count is described (time, positions, smallest gaps) in summary.json."""
+    import collections
+    import types
+    from std_msgs.msg import UInt32
+    from formation_sim.core.world import load_world
+    from formation_sim.mission_monitor_node import MissionMonitor
+    world = load_world(WORLDS / 'office_door_opens.yaml')
+    wall = world.walls[0]
+    on_wall = 0.5 * (wall[:2] + wall[2:])                 # robot0 centred on a wall: gap -0.4 m
+    truth = {'robot0': collections.deque([(9.0, np.array([*on_wall, 0.0]))]),
+             'robot1': collections.deque([(9.0, np.array([*(on_wall + 30.0), 0.0]))])}
+    logged = []
+    monitor = types.SimpleNamespace(robot_ids=['robot0', 'robot1'], truth=truth, collisions=0, collision_events=[],
+                                    world=world, now_s=lambda: 9.5, latest_truth=lambda r: truth[r][-1][1],
+                                    get_logger=lambda: types.SimpleNamespace(error=logged.append))
+    MissionMonitor.on_collisions(monitor, UInt32(data=1))
+    MissionMonitor.on_collisions(monitor, UInt32(data=1))    # the latched count again: no new event
+    assert monitor.collisions == 1 and len(monitor.collision_events) == 1 and len(logged) == 1
+    event = monitor.collision_events[0]
+    assert event['t'] == 9.5 and event['count'] == 1
+    assert event['smallest_gaps_m'][0] == ['robot0', 'wall', pytest.approx(-0.4, abs=1e-3)]

@@ -257,8 +257,22 @@ def jcbb(cand: Candidates, obs: Observations, p_r: np.ndarray, stochastic_map: S
                 break
     best = {'pairs': len(greedy), 'nis': g_state.nis, 'hyp': list(greedy)}
     nodes = [0]
+    # Keys (scan, feature) the levels from each one on could still pair: every pairing takes a distinct
+    # key and a distinct level, so min(levels left, keys left unused) bounds the pairings still to come.
+    # Two lasers of one robot seeing the same wall offer one key twice: the bound counts it once.
+    suffix_keys = [frozenset()] * (n_levels + 1)
+    for level in range(n_levels - 1, -1, -1):
+        suffix_keys[level] = suffix_keys[level + 1] | {keys[c] for c in per_obs[level]}
+
+    def can_add(level: int, used: set) -> int:
+        return min(n_levels - level, len(suffix_keys[level] - used))
 
     def recurse(level: int, hyp: list[int], state: _JointState, used: set) -> None:
+        # Bound: a branch that cannot beat the best pairing count is done; one that can at best tie
+        # it needs a lower joint NIS, and NIS never falls as pairings are added (each adds |y_c|^2).
+        reach = len(hyp) + can_add(level, used)
+        if reach < best['pairs'] or (reach == best['pairs'] and state.nis >= best['nis']):
+            return
         nodes[0] += 1
         if nodes[0] > max_nodes:
             return
@@ -276,7 +290,7 @@ def jcbb(cand: Candidates, obs: Observations, p_r: np.ndarray, stochastic_map: S
                 recurse(level + 1, hyp, new, used)
                 hyp.pop()
                 used.discard(keys[c])
-        if len(hyp) + (n_levels - level - 1) > best['pairs']:
+        if len(hyp) + can_add(level + 1, used) > best['pairs']:  # leave it unpaired (JCBB's star branch)
             recurse(level + 1, hyp, state, used)
 
     recurse(0, [], _JointState(), set())

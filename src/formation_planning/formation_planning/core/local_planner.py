@@ -12,7 +12,7 @@ from scipy.sparse import csgraph
 from formation_localization.core.features import FeatureSet
 
 from formation_planning.core.global_planner import grid_graph, inflate
-from formation_planning.core.grid import GridSpec, path_from_predecessors
+from formation_planning.core.grid import GridSpec, path_cost, path_from_predecessors
 from formation_planning.core.rasterise import covariance_factor
 from formation_planning.core.risk_map import local_risk_map
 
@@ -44,6 +44,9 @@ class LocalParams:
     footprint_radius: float = 0.35  # local obstacles inflated by the leader's 0.25 m half-width + 0.1 m [m]
     clearance_radius: float = 1.5  # cells nearer an obstacle than this cost more (clearance_cost) [m]
     clearance_weight: float = 2.0  # extra cost factor at the footprint edge, falling to 0 at clearance_radius [1]
+    teammate_radius: float = 1.4  # cells nearer a teammate's centre than this cost more (teammate_cost) [m]
+    teammate_weight: float = 2.0  # extra cost factor at a teammate's centre, falling to 0 at teammate_radius [1]
+    teammate_waypoint_radius: float = 0.9  # a waypoint this near a teammate's centre is no target [m]
     seen_probability: float = 0.9  # a cell updates the persistent map if seen with p >= this [1]
     obstacle_risk: float = 0.25  # a cell is an obstacle (eq. 16 cost inf) if risk > this [1] (README)
     waypoint_spacing: float = 0.5  # global path decimation [m]
@@ -60,14 +63,18 @@ def cost_field(risk: np.ndarray, obstacle: np.ndarray) -> np.ndarray:
     return np.where(obstacle | (r >= 1.0), np.inf, cost)
 
 
-def total_cost(cost: np.ndarray, start: tuple[int, int], resolution: float) -> tuple[np.ndarray, np.ndarray]:
+def total_cost(cost: np.ndarray, start: tuple[int, int], resolution: float,
+               limit: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
     """Return (cost-to-reach (H, W) [m], predecessors) of sum dist * cost(c_k) from start (paper eq. 15).
 
     Dijkstra from the leader's cell gives the eq. 15 total cost to every cell (every waypoint) at once.
+    ``limit`` [cells x cost]: cells dearer than it are not expanded (inf cost-to-reach, no predecessor);
+    the cells within it get the same costs and predecessors as without it.
     """
     h, w = cost.shape
     g = grid_graph(h, w)
-    dist, pred = csgraph.dijkstra(g.weighted(cost), indices=int(g.node(*start)), return_predecessors=True)
+    dist, pred = csgraph.dijkstra(g.weighted(cost), indices=int(g.node(*start)), return_predecessors=True,
+                                  limit=limit)
     return g.unpad(dist) * resolution, pred
 
 
@@ -240,6 +247,25 @@ def clearance_cost(obstacle: np.ndarray, resolution: float, footprint: float, ra
     from scipy.ndimage import distance_transform_edt  # local: only the planners need scipy.ndimage
     d = distance_transform_edt(~obstacle) * resolution
     return 1.0 + weight * np.clip((radius - d) / (radius - footprint), 0.0, 1.0)
+
+
+def teammate_cost(cells_xy: np.ndarray, mates_xy: np.ndarray, radius: float, weight: float) -> np.ndarray:
+    """Return the cost factor (N,) >= 1 that keeps the leader's path off its teammates (beyond the paper).
+
+    1 + weight * clip(1 - d / radius, 0, 1), d the distance [m] of a cell centre (N, 2) from the
+    nearest teammate centre (m, 2). Soft (never a blocked cell: a follower is an estimate and moves).
+    When the leader turns back, its followers stand where it must drive; a path through a follower
+    pressed against a wall left neither room to pass: the leader's guard stopped it in front of the
+    follower and the follower's guard stopped its give-way into the wall until the time-out (the
+    restart mission of tests/test_faults.py, 1 of 8 runs). This term bends the path round them.
+    """
+    cells_xy = np.asarray(cells_xy, dtype=float).reshape(-1, 2)
+    mates_xy = np.asarray(mates_xy, dtype=float).reshape(-1, 2)
+    if weight <= 0.0 or radius <= 0.0 or mates_xy.shape[0] == 0:
+        return np.ones(cells_xy.shape[0])
+    d = np.min(np.hypot(cells_xy[None, :, 0] - mates_xy[:, None, 0], cells_xy[None, :, 1] - mates_xy[:, None, 1]),
+               axis=0)
+    return 1.0 + weight * np.clip(1.0 - d / radius, 0.0, 1.0)
 
 
 def target_index(togo: np.ndarray, tie: float) -> int:
@@ -427,8 +453,11 @@ class LocalPlanner:
         obstacle[self._own] = raw[self._own]
         cost = cost_field(risk, obstacle)
         keep_off = clearance_cost(raw, grid.resolution, p.footprint_radius, p.clearance_radius, p.clearance_weight)
+        mates = np.asarray(rel_poses, dtype=float).reshape(-1, 3)[1:, :2]  # leader frame, as the grid
+        keep_off = keep_off * teammate_cost(self._local_xy, mates, p.teammate_radius,
+                                            p.teammate_weight).reshape(grid.shape)
         t3 = time.perf_counter()
-        result = self._plan(leader, cost, map_xy, keep_off)
+        result = self._plan(leader, cost, map_xy, keep_off, mates)
         t4 = time.perf_counter()
         result.risk, result.seen, result.grid, result.obstacle = risk, seen, grid, obstacle
         result.timing_ms = {'local_map': 1e3 * (t1 - t0), 'fov': 1e3 * (t2 - t1), 'gate_cost': 1e3 * (t3 - t2),
@@ -436,12 +465,14 @@ class LocalPlanner:
         return result
 
     def _plan(self, leader: np.ndarray, cost: np.ndarray, map_xy: np.ndarray,
-              keep_off: np.ndarray | None = None) -> LocalResult:
+              keep_off: np.ndarray | None = None, mates: np.ndarray | None = None) -> LocalResult:
         """Return the min-cost path to the reachable waypoint of least cost-to-go (paper Fig. 4).
 
         The target is chosen on the eq. 15-16 cost; the path to it is planned on cost x keep_off
-        (clearance_cost), which keeps it off obstacles without making every door look dearer than
-        the waypoint in front of it.
+        (clearance_cost, teammate_cost), which keeps it off obstacles without making every door look
+        dearer than the waypoint in front of it. A waypoint within teammate_waypoint_radius of a
+        teammate (mates (m, 2), leader frame) is no target while another reachable one is: a path to
+        it cannot keep off the teammate standing on it.
         """
         if len(self.waypoints) == 0:
             return LocalResult(False, False, 'no global path')
@@ -471,11 +502,23 @@ class LocalPlanner:
         if blocked >= 0:
             return LocalResult(False, True, f'dead end: the global path is blocked at waypoint {blocked} '
                                             'inside the local map', target=blocked)
-        k = target_index(togo, self.p.target_tie)
+        choice = togo
+        if mates is not None and len(mates) and self.p.teammate_waypoint_radius > 0.0:
+            here = local[inside]
+            near = np.min(np.hypot(here[:, None, 0] - mates[None, :, 0], here[:, None, 1] - mates[None, :, 1]), axis=1)
+            occupied = near < self.p.teammate_waypoint_radius
+            if np.any(ok & ~occupied):
+                choice = np.where(occupied, np.inf, togo)
+        k = target_index(choice, self.p.target_tie)
         g = grid_graph(*grid.shape)
+        source, target = int(g.node(*start)), int(g.node(r[k], col[k]))
         if keep_off is not None and np.any(keep_off > 1.0):
-            _, pred = total_cost(cost * keep_off, start, grid.resolution)
-        nodes = path_from_predecessors(pred, int(g.node(*start)), int(g.node(r[k], col[k])))
+            # Only the path to the target is wanted: the target's cost on the first search's path
+            # bounds its optimal cost, so the second search stops there (same path, ~fewer cells).
+            kept_off = cost * keep_off
+            bound = path_cost(g.cell(path_from_predecessors(pred, source, target)), kept_off)
+            _, pred = total_cost(kept_off, start, grid.resolution, limit=bound * (1.0 + 1e-9) + 1e-9)
+        nodes = path_from_predecessors(pred, source, target)
         cells = g.cell(nodes)
         path = map_xy.reshape(grid.height, grid.width, 2)[cells[:, 0], cells[:, 1]]
         return LocalResult(True, False, '', path, int(cand[k]), float(reach[k]), float(togo[k]))

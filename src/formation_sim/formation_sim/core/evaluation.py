@@ -66,3 +66,20 @@ def min_clearance(points: np.ndarray, segments: np.ndarray, radius: float) -> fl
     if len(points) == 0:
         return float('inf')
     return float(points_to_segments_distance(points, segments).min() - radius)
+
+
+def contact_gaps(names: list[str], positions: np.ndarray, segments: np.ndarray,
+                 radius: float) -> list[tuple[str, str, float]]:
+    """Return (robot, other, gap [m]) smallest gap first: each robot's disc to its nearest wall
+    (other = 'wall') and to every other robot's disc (other = its name, each pair once).
+
+    What a collision was with, from the ground truth at the time the sim counted it (people are
+    not in the monitor's ground truth, so a collision with a person shows every gap > 0).
+    """
+    positions = np.asarray(positions, dtype=float).reshape(-1, 2)
+    walls = points_to_segments_distance(positions, segments) - radius
+    gaps = [(name, 'wall', float(gap)) for name, gap in zip(names, walls)]
+    for i in range(len(names)):
+        for j in range(i + 1, len(names)):
+            gaps.append((names[i], names[j], float(np.hypot(*(positions[i] - positions[j])) - 2.0 * radius)))
+    return sorted(gaps, key=lambda g: g[2])
