@@ -96,6 +96,7 @@ class FollowerNode(Node):
         self._velocities = None       # (m,2) finite-difference velocities [m/s]
         self._pose_hist: deque = deque(maxlen=POSE_HISTORY)  # (state stamp, own pose (3,))
         self._scans: deque = deque(maxlen=SCAN_HISTORY)  # (stamp, own pose or None, points (k,2))
+        self._sight_cache: dict[float, np.ndarray] = {}  # scan stamp -> its sight points in the map frame
         self._scan_rx = -np.inf
         self._path = None             # the leader's path ahead (k,2), map frame (/formation/path_ahead)
         self._path_rx = -np.inf
@@ -167,6 +168,7 @@ class FollowerNode(Node):
         own = checked.poses[checked.robot_ids.index(self._robot_id)]
         if self._pose_hist and self._pose_hist[-1][0] > self._state_stamp:
             self._pose_hist.clear()  # the clock went back (sim restart): start again
+            self._sight_cache.clear()
         if not self._pose_hist or self._pose_hist[-1][0] < self._state_stamp:
             self._pose_hist.append((self._state_stamp, own.copy()))
 
@@ -295,13 +297,26 @@ class FollowerNode(Node):
 
         The SICK sees the front half only: a follower that has turned away from a wall must still know
         the wall lies between it and a slot (the sight tests of follower_step)."""
-        out = [np.zeros((0, 2))]
+        in_map = [np.zeros((0, 2))]
+        history = self._pose_hist
         for stamp, pose_then, pts in list(self._scans)[:-1]:
-            if now_stamp - stamp <= SIGHT_MEMORY:
+            if now_stamp - stamp > SIGHT_MEMORY:
+                continue
+            cached = self._sight_cache.get(stamp)
+            if cached is None:
                 pose_then = self._pose_at(stamp, pose_then)
-                if pose_then is not None:
-                    out.append(carry_points(pts[::2], pose_then, pose_now))
-        return np.concatenate(out)
+                if pose_then is None:
+                    continue
+                cached = carry_points(pts[::2], pose_then, np.zeros(3))  # pose_then ⊕ points: the map frame
+                # A pose between two states is final (states only come newer): keep its map points, so
+                # each scan is posed once, not at every tick (a fifth of a follower's busy time, py-spy).
+                if history and history[0][0] <= stamp <= history[-1][0]:
+                    self._sight_cache[stamp] = cached
+            in_map.append(cached)
+        live = {stamp for stamp, _, _ in self._scans}
+        for stamp in [k for k in self._sight_cache if k not in live]:
+            del self._sight_cache[stamp]
+        return carry_points(np.concatenate(in_map), np.zeros(3), pose_now)  # map -> current frame
 
     def _drop_teammates(self, points: np.ndarray, state, index: int) -> np.ndarray:
         """Drop scan points on teammates (radius + max(margin, 2 sigma)): they repel through the state, not twice."""

@@ -164,3 +164,34 @@ def test_total_cost_limit_keeps_the_costs_within_it_and_expands_nothing_beyond()
     assert 0.3 < within.mean() < 0.7
     np.testing.assert_allclose(bounded[within], full[within])
     assert np.all(np.isinf(bounded[~within]))
+
+
+def test_teammate_cost_is_a_cone_around_each_teammate():
+    from formation_planning.core.local_planner import teammate_cost
+    cells = np.array([[0.0, 0.0], [0.7, 0.0], [1.4, 0.0], [5.0, 5.0], [3.0, 0.35]])
+    mates = np.array([[0.0, 0.0], [3.0, 0.0]])
+    np.testing.assert_allclose(teammate_cost(cells, mates, 1.4, 2.0), [3.0, 2.0, 1.0, 1.0, 2.5])
+    np.testing.assert_allclose(teammate_cost(cells, mates, 1.4, 0.0), 1.0)
+    np.testing.assert_allclose(teammate_cost(cells, np.zeros((0, 2)), 1.4, 2.0), 1.0)
+
+
+def test_the_path_keeps_off_a_teammate_and_no_target_is_next_to_one():
+    """A follower 0.2 m off the global path ahead of the leader (the leader turned back): the path
+    passes it > 1 m off instead of 0.23 m; a follower on the last waypoints: the target is short of it."""
+    from formation_planning.core.local_planner import teammate_cost
+    distances = {}
+    for weight in (0.0, 2.0):
+        lp = LocalPlanner(LocalParams(teammate_weight=weight))
+        lp.set_global_path(np.c_[np.linspace(0.0, 4.5, 50), np.zeros(50)])  # leader at the map origin
+        mate = np.array([[1.5, -0.2]])
+        keep_off = teammate_cost(lp._local_xy, mate, 1.4, weight).reshape(lp.grid.shape)
+        result = lp._plan(np.zeros(3), np.ones(lp.grid.shape), lp._local_xy, keep_off, mate)
+        assert result.ok and result.target == len(lp.waypoints) - 1
+        distances[weight] = np.min(np.hypot(*(result.path_map - mate[0]).T))
+    assert distances[0.0] < 0.3 and distances[2.0] > 1.0, distances
+    on_end = np.array([[4.4, 0.1]])
+    lp.passed = 0
+    result = lp._plan(np.zeros(3), np.ones(lp.grid.shape), lp._local_xy, None, on_end)
+    assert result.ok and np.min(np.hypot(*(lp.waypoints[result.target] - on_end[0]))) >= 0.9
+    result = lp._plan(np.zeros(3), np.ones(lp.grid.shape), lp._local_xy, None, None)
+    assert result.target == len(lp.waypoints) - 1   # no teammate: the furthest waypoint
