@@ -136,9 +136,10 @@ class LocalPlannerNode(Node):
         self.rel_poses = np.zeros((1, 3))
         self.rel_cov = np.zeros((3, 3))
         # (leader, rel_poses, rel_cov) by state stamp [ns]: md_ekf publishes a state and then the fused
-        # features of the same stamp on another topic, and the features may be taken first. With the
-        # previous state's leader pose (0.25 s older) the features of a turning leader were rotated into
-        # the map (0.23 rad in a door), and the memory kept the phantom walls across the corridor.
+        # features of the same stamp on another topic, and the features may be taken first (0 of 298 in
+        # a live door_opens run; an offline replay in the recorder's order did so 414 times). With the
+        # previous state's leader pose (0.25 s older) the features of a leader turning in the door went
+        # 0.23 rad rotated into the map, and the memory kept the phantom walls across the corridor.
         self.states: collections.OrderedDict[int, tuple] = collections.OrderedDict()
         self.pending: FeatureObservations | None = None  # fused features waiting for their state
         self.last_replan = -math.inf
