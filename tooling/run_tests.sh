@@ -14,16 +14,18 @@ export MPLBACKEND=Agg
 # (formation_control 83 s, then formation_localization 54 s, then the rest), although no package's
 # tests need another's. Each run has its own log directory; every package's node tests use their own
 # ROS_DOMAIN_IDs (README, Tests).
+# Group b is every package not in group a, so a new package is tested too.
+group_a_packages=(formation_msgs formation_control formation_planning)
 colcon_group() {
   local name="$1"; shift
-  colcon --log-base "log/test_$name" test --packages-select "$@" \
+  colcon --log-base "log/test_$name" test "$@" \
     --event-handlers console_cohesion+ summary+ --return-code-on-test-failure \
     2>&1 | grep -v "doesn't contain any 'local_setup"
   return "${PIPESTATUS[0]}"
 }
-colcon_group a formation_msgs formation_control formation_planning &
+colcon_group a --packages-select "${group_a_packages[@]}" &
 group_a=$!
-colcon_group b formation_localization formation_sim
+colcon_group b --packages-skip "${group_a_packages[@]}"
 rc_b=$?
 wait "$group_a"
 rc_a=$?
