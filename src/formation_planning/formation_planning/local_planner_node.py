@@ -132,9 +132,7 @@ class LocalPlannerNode(Node):
         self.create_subscription(Path, '/planning/global_path', self.on_global_path, MAP_QOS)
         self.create_subscription(RiskMapMsg, '/planning/risk_map', self.on_risk_map, MAP_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD, self.on_diagnostics_timer)
-        self.leader: np.ndarray | None = None
-        self.rel_poses = np.zeros((1, 3))
-        self.rel_cov = np.zeros((3, 3))
+        self.leader: np.ndarray | None = None  # the last state's leader pose (status distance to goal)
         # (leader, rel_poses, rel_cov) by state stamp [ns]: md_ekf publishes a state and then the fused
         # features of the same stamp on another topic, and the features may be taken first (0 of 298 in
         # a live door_opens run; an offline replay in the recorder's order did so 414 times). With the
@@ -174,7 +172,7 @@ class LocalPlannerNode(Node):
         except ValueError as exc:
             self._reject('formation state', exc)
             return
-        self.leader, self.rel_poses, self.rel_cov = x[:3].copy(), rel, rel_cov
+        self.leader = x[:3].copy()
         key = stamp_ns(msg.header)
         self.states[key] = (self.leader, rel, rel_cov)
         while len(self.states) > STATE_BUFFER:

@@ -263,9 +263,12 @@ def teammate_cost(cells_xy: np.ndarray, mates_xy: np.ndarray, radius: float, wei
     mates_xy = np.asarray(mates_xy, dtype=float).reshape(-1, 2)
     if weight <= 0.0 or radius <= 0.0 or mates_xy.shape[0] == 0:
         return np.ones(cells_xy.shape[0])
-    d = np.min(np.hypot(cells_xy[None, :, 0] - mates_xy[:, None, 0], cells_xy[None, :, 1] - mates_xy[:, None, 1]),
-               axis=0)
-    return 1.0 + weight * np.clip(1.0 - d / radius, 0.0, 1.0)
+    return 1.0 + weight * np.clip(1.0 - nearest_distance(cells_xy, mates_xy) / radius, 0.0, 1.0)
+
+
+def nearest_distance(points: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Return the distance (N,) [m] of each point (N, 2) to its nearest centre (m >= 1, 2)."""
+    return np.min(np.hypot(points[:, None, 0] - centres[None, :, 0], points[:, None, 1] - centres[None, :, 1]), axis=1)
 
 
 def target_index(togo: np.ndarray, tie: float) -> int:
@@ -504,9 +507,7 @@ class LocalPlanner:
                                             'inside the local map', target=blocked)
         choice = togo
         if mates is not None and len(mates) and self.p.teammate_waypoint_radius > 0.0:
-            here = local[inside]
-            near = np.min(np.hypot(here[:, None, 0] - mates[None, :, 0], here[:, None, 1] - mates[None, :, 1]), axis=1)
-            occupied = near < self.p.teammate_waypoint_radius
+            occupied = nearest_distance(local[inside], mates) < self.p.teammate_waypoint_radius
             if np.any(ok & ~occupied):
                 choice = np.where(occupied, np.inf, togo)
         k = target_index(choice, self.p.target_tie)
