@@ -28,4 +28,8 @@ md_ekf:
     # per scan pairs both lasers' views of a wall, JCBB 4-7x faster, but less consistent (README).
     pair_once_per: robot
     update_with_corners: false           # corners are paired and fused, not used in the update (README)
+    # Map lines parallel within 3 sigma of their angle difference share the direction of their
+    # position Jacobian (README "Parallel walls"): the wedge between two parallel walls' map angles
+    # is no along-wall information. 0 = each line's own map angle (paper eq. 5).
+    parallel_line_sigma: 3.0             # [1]
     stale_after: 1.0                     # [s] diagnostics name a robot whose observations are older

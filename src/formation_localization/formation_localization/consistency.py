@@ -79,7 +79,8 @@ def load_world_map(world: str) -> tuple[StochasticMap, np.ndarray | None, str]:
 
 def run_monte_carlo(runs: int, steps: int, robots: int, filters: list[str], seed: int,
                     stochastic_map: StochasticMap, association: str = 'jcbb',
-                    progress: bool = True, route: np.ndarray | None = None, md_variant: str = DEFAULT_MD_VARIANT) -> dict:
+                    progress: bool = True, route: np.ndarray | None = None, md_variant: str = DEFAULT_MD_VARIANT,
+                    parallel_line_sigma: float = 0.0) -> dict:
     """Return per-filter arrays: nees (runs, steps), errors (runs, steps+1, 3m), sigmas, update ms."""
     traj = sc.formation_trajectory(robots, steps, route)
     q_u = sc.odometry_covariances(robots)
@@ -95,7 +96,7 @@ def run_monte_carlo(runs: int, steps: int, robots: int, filters: list[str], seed
         truth = sc.sample_true_map(stochastic_map, rng)
         x0 = traj.states[0] + np.linalg.cholesky(p0) @ rng.standard_normal(dim)
         x0[2::3] = wrap_angle(x0[2::3])
-        fl = {f: FormationFilter(f, x0, p0, stochastic_map, md_variant) for f in filters}
+        fl = {f: FormationFilter(f, x0, p0, stochastic_map, md_variant, parallel_line_sigma) for f in filters}
         for k in range(steps):
             odo = traj.increments[k] + np.einsum('kij,kj->ki', chol_q, rng.standard_normal((robots, 3)))
             obs = stack_observations(sc.observe(traj.states[k + 1], truth, rng))
@@ -198,6 +199,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument('--steps', type=int, default=300)
     p.add_argument('--association', choices=('jcbb', 'known'), default='jcbb')
     p.add_argument('--md-variant', choices=MD_VARIANTS, default=DEFAULT_MD_VARIANT)
+    p.add_argument('--parallel-line-sigma', type=float, default=0.0,
+                   help="lines parallel within this many sigma share their Jacobian's direction "
+                        "(md_ekf node default 3; 0 = the paper's linearisation, the default here)")
     p.add_argument('--out', default='consistency_out')
     p.add_argument('--no-plot', action='store_true')
     return p.parse_args(argv)
@@ -208,17 +212,20 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     filters = [f.strip() for f in args.filter.split(',') if f.strip()]
     bad = [f for f in filters if f not in FILTERS]
-    if bad or args.runs < 1 or args.steps < 1 or args.robots < 1:
-        print(f'consistency: bad arguments (filters {bad}, runs {args.runs}, steps {args.steps})', file=sys.stderr)
+    if bad or args.runs < 1 or args.steps < 1 or args.robots < 1 or not args.parallel_line_sigma >= 0:
+        print(f'consistency: bad arguments (filters {bad}, runs {args.runs}, steps {args.steps}, '
+              f'parallel_line_sigma {args.parallel_line_sigma})', file=sys.stderr)
         return 2
     stochastic_map, route, source = load_world_map(args.world)
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
     out = run_monte_carlo(args.runs, args.steps, args.robots, filters, args.seed, stochastic_map,
-                          args.association, route=route, md_variant=args.md_variant)
+                          args.association, route=route, md_variant=args.md_variant,
+                          parallel_line_sigma=args.parallel_line_sigma)
     summary = summarise(out, args.runs, args.robots, source)
     summary['_meta'].update(seconds=time.perf_counter() - t0, seed=args.seed, steps=args.steps,
-                            association=args.association, md_variant=args.md_variant)
+                            association=args.association, md_variant=args.md_variant,
+                            parallel_line_sigma=args.parallel_line_sigma)
     with open(os.path.join(args.out, 'consistency.json'), 'w') as fh:
         json.dump(summary, fh, indent=1)
     if not args.no_plot:

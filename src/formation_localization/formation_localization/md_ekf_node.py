@@ -10,6 +10,7 @@ translates messages, parameters and timers.
 """
 from __future__ import annotations
 
+import math
 import pathlib
 
 import numpy as np
@@ -56,6 +57,7 @@ DEFAULTS = {
     'update_with_corners': False,
     'pair_once_per': 'robot',
     'stale_after': 1.0,
+    'parallel_line_sigma': 3.0,
     'checkpoint_file': '',
     'checkpoint_period': 1.0,
 }
@@ -78,6 +80,8 @@ DESCRIPTIONS = {
     'pair_once_per': "a map feature pairs at most once per 'robot' or per 'scan' (one laser of one robot)",
     'update_with_corners': 'also update with corner observations (they are functions of two lines of the same scan)',
     'stale_after': 'report a robot as stale when its newest observation is older than this [s]',
+    'parallel_line_sigma': ("map lines whose angles are parallel within this many sigma share the direction of "
+                            "their position Jacobian (0 = each line's own map angle, paper eq. 5) [1]"),
     'checkpoint_file': "write the filter state here; a (re)started node resumes from it ('' = off)",
     'checkpoint_period': 'write the checkpoint at most this often [s, stamps]',
 }
@@ -120,6 +124,8 @@ class MdEkfNode(Node):
             raise ValueError(f'parameter pair_once_per: {p["pair_once_per"]!r} is not robot or scan')
         if not float(p['stale_after']) > 0:
             raise ValueError('parameter stale_after: must be > 0')
+        if not (math.isfinite(float(p['parallel_line_sigma'])) and float(p['parallel_line_sigma']) >= 0):
+            raise ValueError(f'parameter parallel_line_sigma: {p["parallel_line_sigma"]} is not a finite value >= 0')
         x0, _ = fm.leader_centric_from_absolute(poses.reshape(m, 3))
         self.pipeline = LeaderPipeline(PipelineConfig(
             robot_ids=self.robots, filter_name=p['filter'], md_variant=p['md_variant'], initial_state=x0,
@@ -129,7 +135,7 @@ class MdEkfNode(Node):
             gather_deadline=float(p['gather_deadline']), max_future=float(p['max_future']),
             range_bias_sigma=dict(zip(bias_sensors, bias_sigma)), update_with_corners=bool(p['update_with_corners']),
             pair_once_per=str(p['pair_once_per']),
-            stale_after=float(p['stale_after'])))
+            stale_after=float(p['stale_after']), parallel_line_sigma=float(p['parallel_line_sigma'])))
         self.md_variant = p['md_variant']
         self.filter_name = p['filter']
         self.checkpoint_file = str(p['checkpoint_file'])

@@ -24,6 +24,7 @@ def test_shipped_yaml_equals_the_node_defaults():
     ('pair_once_per', 'sensor', "parameter pair_once_per: 'sensor' is not robot or scan"),
     ('filter', 'ukf', "parameter filter: 'ukf' is not one of"),
     ('range_bias_sigma', [-0.01], 'parameters range_bias_sensors / range_bias_sigma'),
+    ('parallel_line_sigma', -1.0, 'parameter parallel_line_sigma: -1.0 is not a finite value >= 0'),
 ])
 def test_bad_parameter_stops_the_node_naming_it(name, value, message):
     ctx = rclpy.Context()

@@ -64,6 +64,7 @@ from formation_control.core import formation_model as fm
 from formation_control.core.se2 import wrap_angle
 from formation_localization.core.features import StochasticMap
 from formation_localization.core.measurement import linearized_measurement
+from formation_localization.core.parallel_lines import jacobian_line_angles
 
 FILTERS = ('ekf', 'md_ekf', 'schmidt', 'joint')
 MD_VARIANTS = ('augmented', 'paper', 'previous_noise', 'regularised')
@@ -344,12 +345,17 @@ def common_offset_covariance(columns: np.ndarray, group: np.ndarray) -> np.ndarr
 
 
 def _linearise(x_r: np.ndarray, pairings: Pairings, stochastic_map: StochasticMap,
-               map_params: np.ndarray | None = None) -> _Linearisation:
-    """Return the stacked eq.-5 linearisation of the pairings at x_r (and at map_params (n,2), default the map's)."""
+               map_params: np.ndarray | None = None, line_angles: np.ndarray | None = None) -> _Linearisation:
+    """Return the stacked eq.-5 linearisation of the pairings at x_r (and at map_params (n,2), default the map's).
+
+    ``line_angles`` (n,), optional: per map feature the angle of a line's position Jacobian
+    (core.parallel_lines); default each line's own.
+    """
     k = len(pairings)
     params = stochastic_map.features.params if map_params is None else map_params
     nu, h_r, g_blk, h_e = linearized_measurement(x_r, pairings.robot, pairings.types,
-                                                 params[pairings.feature], pairings.params)
+                                                 params[pairings.feature], pairings.params,
+                                                 None if line_angles is None else line_angles[pairings.feature])
     feats, inv = np.unique(pairings.feature, return_inverse=True)
     g_f = np.zeros((2 * k, 2 * feats.size))
     for j in range(2):
@@ -377,12 +383,18 @@ class FormationFilter:
     """
 
     def __init__(self, name: str, x_r: np.ndarray, p_r: np.ndarray, stochastic_map: StochasticMap,
-                 md_variant: str = DEFAULT_MD_VARIANT) -> None:
+                 md_variant: str = DEFAULT_MD_VARIANT, parallel_line_sigma: float = 0.0) -> None:
         if name not in FILTERS:
             raise ValueError(f'unknown filter {name!r}; expected one of {", ".join(FILTERS)}')
         if md_variant not in MD_VARIANTS:
             raise ValueError(f'unknown md_variant {md_variant!r}; expected one of {", ".join(MD_VARIANTS)}')
+        if not (np.isfinite(parallel_line_sigma) and parallel_line_sigma >= 0.0):
+            raise ValueError(f'parallel_line_sigma must be finite and >= 0, got {parallel_line_sigma}')
         self.md_variant = md_variant
+        # > 0: lines parallel within this many sigma share their position Jacobian's direction
+        # (core.parallel_lines); 0: each line's own map angle (paper eq. 5). Not for 'joint',
+        # which linearises at its refined map.
+        self.parallel_line_sigma = float(parallel_line_sigma)
         self.name = name
         self.x = np.asarray(x_r, dtype=float).copy()
         self.p = np.asarray(p_r, dtype=float).copy()
@@ -405,6 +417,20 @@ class FormationFilter:
         self._previous: _Previous | None = None
         self._f_acc = np.eye(self.x.size)
         self._q_acc = np.zeros((self.x.size, self.x.size))
+
+    @property
+    def line_angles(self) -> np.ndarray | None:
+        """Per map feature the angle of a line's position Jacobian (core.parallel_lines), or None
+        (each line's own); computed once per map object."""
+        if self.parallel_line_sigma <= 0 or self.name == 'joint':
+            return None
+        cached = getattr(self, '_line_angles', None)
+        if cached is None or cached[0] is not self.map:
+            fs = self.map.features
+            cached = (self.map, jacobian_line_angles(fs.types, fs.params, self.map.joint_covariance,
+                                                     self.parallel_line_sigma))
+            self._line_angles = cached
+        return cached[1]
 
     def predict(self, increments: np.ndarray, increment_covariances: np.ndarray) -> UpdateResult:
         """Propagate with odometry increments (m,3) and their covariances (m,3,3) (paper eq. 2)."""
@@ -430,7 +456,8 @@ class FormationFilter:
         t0 = time.perf_counter()
         if len(pairings) == 0:
             return UpdateResult(True, mode='none')
-        lin = _linearise(self.x, pairings, self.map, self.map_params if self.name == 'joint' else None)
+        lin = _linearise(self.x, pairings, self.map, self.map_params if self.name == 'joint' else None,
+                         self.line_angles)
         try:
             if self.name == 'joint':
                 out = self._update_joint(lin)
@@ -475,7 +502,7 @@ class FormationFilter:
 
     def _update_md(self, lin: _Linearisation):
         prev = self._previous
-        lin1 = _linearise(prev.x_post, prev.pairings, self.map)
+        lin1 = _linearise(prev.x_post, prev.pairings, self.map, line_angles=self.line_angles)
         pm = self.map.joint_covariance
         dx, p_new, nis, obs_noise = md_update(self.p, lin.nu, lin1.nu, lin.h_r, lin1.h_r, lin.g_f, lin1.g_f, lin.r_e,
                                       self._f_acc, self._q_acc, pm[np.ix_(lin.cols, lin.cols)],

@@ -39,9 +39,14 @@ def robot_poses_and_jacobians(x_r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return poses, jac.reshape(m, 3, 3 * m)
 
 
-def features_in_robot_frame(poses: np.ndarray, types: np.ndarray, params: np.ndarray
+def features_in_robot_frame(poses: np.ndarray, types: np.ndarray, params: np.ndarray,
+                            normal_angles: np.ndarray | None = None
                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return h (K,2), dh/dpose (K,2,3), dh/dy_F (K,2,2) for features (frame B) seen from poses (K,3)."""
+    """Return h (K,2), dh/dpose (K,2,3), dh/dy_F (K,2,2) for features (frame B) seen from poses (K,3).
+
+    ``normal_angles`` (K,), optional: the angle at which a line's dρ/d(x, y) is evaluated instead
+    of its own α (core.parallel_lines); h and dh/dy_F always use ``params``.
+    """
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     params = np.asarray(params, dtype=float).reshape(-1, 2)
     types = np.asarray(types).reshape(-1)
@@ -70,7 +75,11 @@ def features_in_robot_frame(poses: np.ndarray, types: np.ndarray, params: np.nda
         sign = np.where(rho_r < 0, -1.0, 1.0)
         h[ln, 0] = sign * rho_r
         h[ln, 1] = wrap_angle(alpha - poses[ln, 2] + np.where(sign < 0, np.pi, 0.0))
-        hp[ln, 0, 0], hp[ln, 0, 1] = -sign * ca, -sign * sa
+        if normal_angles is not None:
+            a_j = np.asarray(normal_angles, dtype=float).reshape(-1)[ln]
+            hp[ln, 0, 0], hp[ln, 0, 1] = -sign * np.cos(a_j), -sign * np.sin(a_j)
+        else:
+            hp[ln, 0, 0], hp[ln, 0, 1] = -sign * ca, -sign * sa
         hp[ln, 1, 2] = -1.0
         gf[ln, 0, 0], gf[ln, 0, 1] = sign, sign * (x * sa - y * ca)
         gf[ln, 1, 1] = 1.0
@@ -127,16 +136,17 @@ def implicit_measurement(h: np.ndarray, y_e: np.ndarray, types: np.ndarray) -> n
 
 
 def linearized_measurement(x_r: np.ndarray, robot_index: np.ndarray, types: np.ndarray,
-                           map_params: np.ndarray, y_e: np.ndarray
+                           map_params: np.ndarray, y_e: np.ndarray, normal_angles: np.ndarray | None = None
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Return (nu (K,2), H_R (K,2,3m), G_F (K,2,2), H_E (K,2,2)) of paper eq. 5 for K pairings.
 
     nu = -f(x̂_R, ŷ_F, y_E) is the innovation; robot_index (K,) selects each
-    pairing's observing robot (0 = leader).
+    pairing's observing robot (0 = leader); ``normal_angles`` (K,), optional: the lines' angles
+    for H_R (``features_in_robot_frame``).
     """
     robot_index = np.asarray(robot_index, dtype=int).reshape(-1)
     poses, dpose = robot_poses_and_jacobians(x_r)
-    h, hp, gf = features_in_robot_frame(poses[robot_index], types, map_params)
+    h, hp, gf = features_in_robot_frame(poses[robot_index], types, map_params, normal_angles)
     # A line passing near the robot's origin has two almost equal representations
     # (rho, alpha) and (-rho, alpha + pi); use the one closest to the observation so a
     # small rho never turns into a pi residual.

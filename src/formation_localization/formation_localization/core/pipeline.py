@@ -63,6 +63,9 @@ class PipelineConfig:
     # used in the filter update when this is true (they would count their lines' noise twice).
     update_with_corners: bool = False
     stale_after: float = 1.0  # a robot whose newest observation is older than this is reported stale [s]
+    # Map lines parallel within this many sigma share the direction of their position Jacobian
+    # (core.parallel_lines; 0 = each line's own map angle, paper eq. 5).
+    parallel_line_sigma: float = 3.0
 
 
 @dataclass
@@ -163,7 +166,7 @@ class LeaderPipeline:
         self.map = stochastic_map
         if self.filter is None:
             self.filter = FormationFilter(self.config.filter_name, self.x0, self.p0, stochastic_map,
-                                          self.config.md_variant)
+                                          self.config.md_variant, self.config.parallel_line_sigma)
         else:
             self.filter.set_map(stochastic_map)
         restored = self._restored_p_rm
