@@ -5,10 +5,10 @@ controllers' control barrier) and the tests check their summary.json: goal reach
 collisions; door_opens: the later waypoint through the door (Fig. 4); door_risky_short (Fig. 3 c/f
 on a smaller floor, office_door_closed_short: the full door_risky takes ~7 min of wall time): the
 threshold-0.1 plan through the mapped-open door, the replan in front of the closed door, the goal by
-the side corridor. NOT asserted here (known failure, README "The whole mission"): the issue's
-MD-EKF consistency goal nees_below_upper_fraction >= 0.9 on the live mission (measured 0.2-0.85);
-tests/mission_nees.py checks it (not collected). The full door_risky is in
-tests/mission_door_risky.py, not collected either (~7 min wall).
+the side corridor; both: the MD-EKF not over-confident, nees_below_upper_fraction >= 0.9 (steps at
+or below the one-run 95 % chi-square upper bound; live since session 8's parallel-wall Jacobians:
+formation_localization README "Parallel walls"). The full door_risky is in
+tests/mission_door_risky.py, not collected (~7 min wall).
 """
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ DOOR_NEAR = 1.0           # the leader passes "through the door" when within thi
 SHORT_DOOR = (14.0, 0.0)  # office_door_closed_short: the closed door's centre [m]
 SHORT_DOOR_ROUTE = 15.5   # its global plan through the door, start to goal [m]
 REPLAN_NEAR = 6.0         # "in front of the door": the dead end is seen 4 m before it (Fig. 3f) [m]
+NEES_FRACTION = 0.9       # issue 7: steps at or below the one-run 95 % chi-square upper bound
 
 
 def test_door_opens_takes_a_later_waypoint_through_the_door(spawn, tmp_path):
@@ -37,14 +38,14 @@ def test_door_opens_takes_a_later_waypoint_through_the_door(spawn, tmp_path):
 
 
 def test_door_opens_reports_timing_and_consistency(spawn, tmp_path):
-    """The summary carries the leader's cycle statistics and a scored, finite NEES series (issue 7 fields)."""
+    """The summary carries the leader's cycle statistics; the MD-EKF is not over-confident (issue 7)."""
     summary = mission(spawn, tmp_path, 'door_opens')
     check_common(summary)
     cycle = summary['leader_cycle_ms']
     assert cycle['samples'] > 100 and 0.0 < cycle['median'] <= cycle['p99']
     assert all(math.isfinite(summary[k]) for k in ('anees', 'nees_below_upper_fraction', 'position_rmse_m',
                                                    'heading_rmse_rad'))
-    assert 0.0 <= summary['nees_below_upper_fraction'] <= 1.0
+    assert summary['nees_below_upper_fraction'] >= NEES_FRACTION, summary['nees_below_upper_fraction']
     assert summary['position_rmse_m'] < 0.5               # localized, not lost (measured 0.07-0.15 m)
     assert summary['messages_dropped'] == 0
 
@@ -61,6 +62,7 @@ def test_door_risky_short_replans_in_front_of_the_closed_door(spawn, tmp_path):
             summary['replan_points']
     assert summary['door_distance_m']['door'] > 0.5            # the leader never reached the closed door's plane
     assert summary['path_length_m'] > SHORT_DOOR_ROUTE + 4.0    # the goal by the longer side corridor
+    assert summary['nees_below_upper_fraction'] >= NEES_FRACTION, summary['nees_below_upper_fraction']
 
 
 GLOBAL_PATH = re.compile(r'global path: \d+ points, ([0-9.]+) m, threshold ([0-9.]+)')

@@ -96,3 +96,70 @@ def test_collinear_wall_pieces_either_side_of_a_door_stay_separate():
     lead = se2.relative(poses[0], np.array([[2.0, 3.0, 0.0], [6.0, 3.0, 0.0]]))[:, :2]
     ends = view.features.endpoints[0].reshape(2, 2)
     assert min(np.linalg.norm(ends - lead[0], axis=1)) < 0.05 and min(np.linalg.norm(ends - lead[1], axis=1)) < 0.05
+
+
+def _groups_by_pairwise_loop(obs, pairing, z, sigma, endpoints, gate):
+    """Reference: the pairwise loop the vectorised grouping replaced (session 8), as a set of frozensets."""
+    from formation_control.core.se2 import wrap_angle
+    n = len(obs)
+    parent = list(range(n))
+
+    def find(i):
+        while parent[i] != i:
+            i = parent[i]
+        return i
+    for f in set(pairing[pairing >= 0].tolist()):
+        idx = np.nonzero(pairing == f)[0]
+        for i in idx[1:]:
+            parent[find(int(i))] = find(int(idx[0]))
+    free = np.nonzero(pairing < 0)[0]
+    s4 = sigma.reshape(n, 2, n, 2)
+    types = obs.features.types
+    for ii, a in enumerate(free):
+        for b in free[ii + 1:]:
+            if types[a] != types[b] or obs.robot[a] == obs.robot[b]:
+                continue
+            d = z[a] - z[b]
+            if types[a] == LINE:
+                d[1] = wrap_angle(d[1])
+            c = s4[a, :, a, :] + s4[b, :, b, :] - s4[a, :, b, :] - s4[b, :, a, :]
+            if types[a] == LINE and np.any(endpoints[a] != 0) and np.any(endpoints[b] != 0):
+                u = np.array([-np.sin(z[a][1]), np.cos(z[a][1])])
+                ta, tb = endpoints[a].reshape(2, 2) @ u, endpoints[b].reshape(2, 2) @ u
+                if min(ta.max(), tb.max()) - max(ta.min(), tb.min()) < -0.3:
+                    continue
+            if d @ np.linalg.solve(c, d) < gate:
+                parent[find(int(b))] = find(int(a))
+    roots = [find(i) for i in range(n)]
+    return {frozenset(np.nonzero(np.array(roots) == r)[0].tolist()) for r in set(roots)}
+
+
+def test_vectorised_grouping_equals_the_pairwise_loop():
+    """Random scenes of three robots seeing corners and wall pieces (some with extents far apart, some
+    paired): the fused groups equal those of the pairwise reference loop, scene by scene."""
+    from formation_localization.core.association import chi2_gate
+    from formation_localization.core.fusion import FUSION_PROBABILITY, _groups
+    rng = np.random.default_rng(11)
+    merged = 0
+    for _ in range(150):
+        sets = []
+        for robot in range(3):
+            k = int(rng.integers(0, 6))
+            types = rng.choice([POINT, LINE], size=k)
+            params_b = np.where((types == POINT)[:, None], rng.uniform(-3, 6, (k, 2)),
+                                np.c_[rng.uniform(0.5, 4, k), rng.choice([0.0, np.pi / 2, 0.3], k)])
+            fs = seen_by(robot, list(types), params_b)
+            fs.params = fs.params + rng.normal(0, 0.01, fs.params.shape)
+            ends = rng.uniform(-4, 4, (k, 4)) * (rng.random((k, 1)) < 0.8)
+            fs.endpoints = np.where((types == LINE)[:, None], ends, 0.0)
+            sets.append(fs)
+        obs = stack_observations(sets)
+        if len(obs) == 0:
+            continue
+        pairing = np.where(rng.random(len(obs)) < 0.3, rng.integers(0, 4, len(obs)), -1)
+        z, sigma, endpoints = observations_in_leader_frame(X_R, P_R, obs)
+        got = {frozenset(g.tolist()) for g in _groups(obs, pairing, z, sigma, FUSION_PROBABILITY, endpoints)}
+        want = _groups_by_pairwise_loop(obs, pairing, z, sigma, endpoints, chi2_gate(FUSION_PROBABILITY, 2))
+        assert got == want
+        merged += len(obs) - len(got)
+    assert merged > 50  # the scenes do exercise merging

@@ -19,6 +19,7 @@ different robots but at most once per robot.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.stats import chi2
@@ -38,6 +39,13 @@ MIN_OVERLAP_FRACTION = 0.6  # share of an observed segment that must lie on the 
 # fraction moves by 0.012). The long searches branch over which of a follower's two laser views
 # of a wall to keep (pair_once_per: robot), ties in the pairing count.
 MAX_NODES = 1500
+
+
+@lru_cache(maxsize=256)
+def chi2_gate(probability: float, dof: int) -> float:
+    """Return the chi-square quantile of ``dof`` degrees of freedom (cached: scipy's ppf costs ~0.15 ms
+    a call, and the leader's cycle asks the same few gates every time)."""
+    return float(chi2.ppf(probability, dof))
 COARSE_GATE = (2.0, 0.6)  # pre-gate before the Mahalanobis test: distance [m] (rho for lines), angle [rad]
 
 
@@ -166,7 +174,7 @@ def individual_compatibility(x_r: np.ndarray, p_r: np.ndarray, stochastic_map: S
          + obs.features.covariances[oi])
     s = 0.5 * (s + np.swapaxes(s, 1, 2))
     d2 = np.einsum('ki,ki->k', nu, np.linalg.solve(s, nu[..., None])[..., 0])
-    keep = d2 < chi2.ppf(probability, 2)
+    keep = d2 < chi2_gate(probability, 2)
     if np.any(keep):
         poses, _ = robot_poses_and_jacobians(x_r)
         keep[keep] = _segment_overlap(obs, oi[keep], fi[keep], stochastic_map, poses)
@@ -231,7 +239,7 @@ def jcbb(cand: Candidates, obs: Observations, p_r: np.ndarray, stochastic_map: S
     order = np.unique(cand.obs)
     per_obs = [np.nonzero(cand.obs == o)[0] for o in order]
     n_levels = len(order)
-    gates = chi2.ppf(probability, 2 * np.arange(1, n_levels + 2))
+    gates = np.array([chi2_gate(probability, 2 * k) for k in range(1, n_levels + 2)])
     scans = obs.robot if scan is None else np.asarray(scan)
     keys = [(int(scans[cand.obs[c]]), int(cand.feat[c])) for c in range(cand.obs.size)]
     # Fast exact path: one candidate per observation, no feature twice for a robot, and the whole

@@ -20,10 +20,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
 
 from formation_control.core.se2 import wrap_angle
-from formation_localization.core.association import Observations
+from formation_localization.core.association import Observations, chi2_gate
 from formation_localization.core.features import LINE, FeatureSet
 from formation_localization.core.measurement import features_in_parent_frame
 
@@ -67,13 +66,16 @@ def observations_in_leader_frame(x_r: np.ndarray, p_r: np.ndarray, obs: Observat
     return g, 0.5 * (sigma + sigma.T), endpoints
 
 
-def _segments_touch(ep_a: np.ndarray, ep_b: np.ndarray, z_a: np.ndarray, margin: float = MERGE_GAP) -> bool:
-    """Return True if two collinear segments (end points in one frame) overlap or nearly touch."""
-    if not (np.any(ep_a != 0) and np.any(ep_b != 0)):
-        return True  # no extent information: decide on the line parameters alone
-    direction = np.array([-np.sin(z_a[1]), np.cos(z_a[1])])
-    ta, tb = ep_a.reshape(2, 2) @ direction, ep_b.reshape(2, 2) @ direction
-    return bool(min(ta.max(), tb.max()) - max(ta.min(), tb.min()) >= -margin)
+def segments_touch(ep_a: np.ndarray, ep_b: np.ndarray, z_a: np.ndarray, margin: float = MERGE_GAP) -> np.ndarray:
+    """Return (P,) True where two collinear segments (end points (P, 4) in one frame, the first's line
+    parameters z_a (P, 2)) overlap or nearly touch; True where either has no extent information."""
+    ep_a, ep_b = np.asarray(ep_a, float).reshape(-1, 4), np.asarray(ep_b, float).reshape(-1, 4)
+    direction = np.stack([-np.sin(z_a[:, 1]), np.cos(z_a[:, 1])], axis=1)
+    ta = np.einsum('pkj,pj->pk', ep_a.reshape(-1, 2, 2), direction)
+    tb = np.einsum('pkj,pj->pk', ep_b.reshape(-1, 2, 2), direction)
+    overlap = np.minimum(ta.max(1), tb.max(1)) - np.maximum(ta.min(1), tb.min(1))
+    no_extent = ~(np.any(ep_a != 0, axis=1) & np.any(ep_b != 0, axis=1))
+    return no_extent | (overlap >= -margin)
 
 
 def _groups(obs: Observations, pairing: np.ndarray, z: np.ndarray, sigma: np.ndarray,
@@ -92,22 +94,28 @@ def _groups(obs: Observations, pairing: np.ndarray, z: np.ndarray, sigma: np.nda
         idx = np.nonzero(pairing == f)[0]
         for i in idx[1:]:
             parent[find(int(i))] = find(int(idx[0]))
+    # Unpaired sightings of one type by different robots, every pair at once: merged if their
+    # difference passes the gate and, for lines, the segments overlap or nearly touch (collinear
+    # but separate pieces, e.g. a wall either side of a door, stay apart).
     free = np.nonzero(pairing < 0)[0]
-    gate = chi2.ppf(probability, 2)
-    s4 = sigma.reshape(n, 2, n, 2)
     types = obs.features.types
-    for ii, a in enumerate(free):
-        for b in free[ii + 1:]:
-            if types[a] != types[b] or obs.robot[a] == obs.robot[b]:
-                continue
-            d = z[a] - z[b]
-            if types[a] == LINE:
-                d[1] = wrap_angle(d[1])
-            c = s4[a, :, a, :] + s4[b, :, b, :] - s4[a, :, b, :] - s4[b, :, a, :]
-            if types[a] == LINE and not _segments_touch(endpoints[a], endpoints[b], z[a]):
-                continue  # collinear but separate pieces (e.g. a wall either side of a door)
-            if d @ np.linalg.solve(c, d) < gate:
-                parent[find(int(b))] = find(int(a))
+    ia, ib = np.triu_indices(free.size, k=1)
+    a, b = free[ia], free[ib]
+    sel = (types[a] == types[b]) & (obs.robot[a] != obs.robot[b])
+    a, b = a[sel], b[sel]
+    if a.size:
+        s4 = sigma.reshape(n, 2, n, 2)
+        d = z[a] - z[b]
+        line = types[a] == LINE
+        d[line, 1] = wrap_angle(d[line, 1])
+        c = s4[a, :, a, :] + s4[b, :, b, :] - s4[a, :, b, :] - s4[b, :, a, :]
+        d2 = np.einsum('pi,pi->p', d, np.linalg.solve(c, d[..., None])[..., 0])
+        touch = np.ones(a.size, dtype=bool)
+        if np.any(line):
+            touch[line] = segments_touch(endpoints[a[line]], endpoints[b[line]], z[a[line]])
+        merge = touch & (d2 < chi2_gate(probability, 2))
+        for i, j in zip(a[merge], b[merge]):
+            parent[find(int(j))] = find(int(i))
     roots = np.array([find(i) for i in range(n)])
     return [np.nonzero(roots == r)[0] for r in np.unique(roots)]
 
