@@ -39,6 +39,7 @@ MIN_OVERLAP_FRACTION = 0.6  # share of an observed segment that must lie on the 
 # fraction moves by 0.012). The long searches branch over which of a follower's two laser views
 # of a wall to keep (pair_once_per: robot), ties in the pairing count.
 MAX_NODES = 1500
+COARSE_GATE = (2.0, 0.6)  # pre-gate before the Mahalanobis test: distance [m] (rho for lines), angle [rad]
 
 
 @lru_cache(maxsize=256)
@@ -46,7 +47,6 @@ def chi2_gate(probability: float, dof: int) -> float:
     """Return the chi-square quantile of ``dof`` degrees of freedom (cached: scipy's ppf costs ~0.15 ms
     a call, and the leader's cycle asks the same few gates every time)."""
     return float(chi2.ppf(probability, dof))
-COARSE_GATE = (2.0, 0.6)  # pre-gate before the Mahalanobis test: distance [m] (rho for lines), angle [rad]
 
 
 @dataclass

@@ -395,6 +395,7 @@ class FormationFilter:
         # (core.parallel_lines); 0: each line's own map angle (paper eq. 5). Not for 'joint',
         # which linearises at its refined map.
         self.parallel_line_sigma = float(parallel_line_sigma)
+        self._line_angles: tuple[StochasticMap, np.ndarray] | None = None  # (map, its angles), see line_angles
         self.name = name
         self.x = np.asarray(x_r, dtype=float).copy()
         self.p = np.asarray(p_r, dtype=float).copy()
@@ -424,7 +425,7 @@ class FormationFilter:
         (each line's own); computed once per map object."""
         if self.parallel_line_sigma <= 0 or self.name == 'joint':
             return None
-        cached = getattr(self, '_line_angles', None)
+        cached = self._line_angles
         if cached is None or cached[0] is not self.map:
             fs = self.map.features
             cached = (self.map, jacobian_line_angles(fs.types, fs.params, self.map.joint_covariance,
