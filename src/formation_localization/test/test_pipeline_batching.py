@@ -226,3 +226,18 @@ def test_first_prediction_integrates_odometry_from_the_initial_pose():
                                                     np.zeros((0, 4)), np.zeros(0, int)), now=1.0, sensor='scan')
     pipe.process(1.0)
     assert pipe.filter.x[0] == pytest.approx(0.3, abs=1e-9)
+
+
+def test_odometry_lookup_is_the_newest_pose_at_or_before_the_stamp():
+    """_odom_at (a bisection since session 8) against the linear scan it replaced, on random stamps."""
+    rng = np.random.default_rng(5)
+    pipe = _pipeline()
+    stamps = np.cumsum(rng.uniform(0.01, 0.1, 150))
+    for s in stamps:
+        assert pipe.add_odometry('robot0', float(s), np.array([s, 0.0, 0.0])) == ''
+    for query in np.concatenate([rng.uniform(stamps[0] - 1, stamps[-1] + 1, 300), stamps]):
+        before = [p for s, p in pipe._odom[0] if s <= query + 1e-9]
+        want = before[-1] if before else pipe._odom[0][0][1]
+        np.testing.assert_array_equal(pipe._odom_at(0, float(query)), want)
+    fresh = LeaderPipeline(PipelineConfig(ROBOTS, 'md_ekf', initial_state=np.array([0, 0, 0, -1.0, 0, 0])))
+    assert fresh._odom_at(1, 1.0) is None  # no odometry yet

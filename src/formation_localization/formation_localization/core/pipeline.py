@@ -10,6 +10,7 @@ nothing.
 """
 from __future__ import annotations
 
+import bisect
 import time
 from collections import Counter, deque
 from dataclasses import dataclass, field
@@ -261,14 +262,13 @@ class LeaderPipeline:
                       or t - b['first'] >= self.config.gather_deadline)
 
     def _odom_at(self, i: int, stamp: float) -> np.ndarray | None:
+        """Return robot i's newest odometry pose stamped at or before ``stamp`` (the oldest if none is; None if
+        there is none). The history's stamps increase strictly (add_odometry), so a bisection finds it."""
         hist = self._odom[i]
-        best = None
-        for s, pose in hist:
-            if s <= stamp + 1e-9:
-                best = pose
-            else:
-                break
-        return best if best is not None else (hist[0][1] if hist else None)
+        if not hist:
+            return None
+        k = bisect.bisect_right(hist, stamp + 1e-9, key=lambda entry: entry[0])
+        return hist[max(k - 1, 0)][1]
 
     def _increments(self, stamp: float) -> tuple[np.ndarray, np.ndarray]:
         m = len(self.config.robot_ids)
