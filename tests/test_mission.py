@@ -24,7 +24,10 @@ DOOR_NEAR = 1.0           # the leader passes "through the door" when within thi
 SHORT_DOOR = (14.0, 0.0)  # office_door_closed_short: the closed door's centre [m]
 SHORT_DOOR_ROUTE = 15.5   # its global plan through the door, start to goal [m]
 REPLAN_NEAR = 6.0         # "in front of the door": the dead end is seen 4 m before it (Fig. 3f) [m]
-NEES_FRACTION = 0.9       # issue 7: steps at or below the one-run 95 % chi-square upper bound
+# Issue 7: steps at or below the one-run 95 % chi-square upper bound. Session 8, these two scenarios
+# live: 12 of 12 runs >= 0.9 (0.922-0.988), so a failure rate under 26 % (95 % Clopper-Pearson upper
+# bound for 0 of 12); per map draw (map_draws, 60 draws) md_ekf passes 48: the shipped map is seed 1.
+NEES_FRACTION = 0.9
 
 
 def test_door_opens_takes_a_later_waypoint_through_the_door(spawn, tmp_path):
