@@ -32,4 +32,8 @@ md_ekf:
     # position Jacobian (README "Parallel walls"): the wedge between two parallel walls' map angles
     # is no along-wall information. 0 = each line's own map angle (paper eq. 5).
     parallel_line_sigma: 3.0             # [1]
+    # md_ekf keeps the formation's cross-covariance with the map (P_RM, 3m x 2n) and uses it in the
+    # differenced update (README "Map cross-covariance"): a feature seen again after a gap (a lost
+    # message, a turn) is not new information. false = the paper's MD-EKF.
+    track_map_cross: true
     stale_after: 1.0                     # [s] diagnostics name a robot whose observations are older

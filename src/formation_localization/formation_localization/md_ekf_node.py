@@ -58,6 +58,7 @@ DEFAULTS = {
     'pair_once_per': 'robot',
     'stale_after': 1.0,
     'parallel_line_sigma': 3.0,
+    'track_map_cross': True,
     'checkpoint_file': '',
     'checkpoint_period': 1.0,
 }
@@ -82,6 +83,8 @@ DESCRIPTIONS = {
     'stale_after': 'report a robot as stale when its newest observation is older than this [s]',
     'parallel_line_sigma': ("map lines whose angles are parallel within this many sigma share the direction of "
                             "their position Jacobian (0 = each line's own map angle, paper eq. 5) [1]"),
+    'track_map_cross': ("md_ekf: keep the formation's cross-covariance with the map and use it in the "
+                        'differenced update (beyond the paper; README "Map cross-covariance")'),
     'checkpoint_file': "write the filter state here; a (re)started node resumes from it ('' = off)",
     'checkpoint_period': 'write the checkpoint at most this often [s, stamps]',
 }
@@ -135,7 +138,8 @@ class MdEkfNode(Node):
             gather_deadline=float(p['gather_deadline']), max_future=float(p['max_future']),
             range_bias_sigma=dict(zip(bias_sensors, bias_sigma)), update_with_corners=bool(p['update_with_corners']),
             pair_once_per=str(p['pair_once_per']),
-            stale_after=float(p['stale_after']), parallel_line_sigma=float(p['parallel_line_sigma'])))
+            stale_after=float(p['stale_after']), parallel_line_sigma=float(p['parallel_line_sigma']),
+            track_map_cross=bool(p['track_map_cross'])))
         self.md_variant = p['md_variant']
         self.filter_name = p['filter']
         self.checkpoint_file = str(p['checkpoint_file'])

@@ -305,6 +305,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument('--odom-sigma-rate', default=None, help='x,y,yaw per unit travelled (default: the params file\'s)')
     ap.add_argument('--parallel-line-sigma', type=float, default=None,
                     help="lines parallel within this many sigma share their Jacobian's direction (0 = off; default: the params file's)")
+    ap.add_argument('--track-map-cross', choices=('true', 'false'), default=None,
+                    help="md_ekf keeps the state-map cross-covariance (default: the params file's)")
     ap.add_argument('--steps', action='store_true', help='print every step')
     ap.add_argument('--out', default='', help='directory for replay.json')
     ap.add_argument('--write-subset', default='', help='only copy the replayed topics into this MCAP (a fixture)')
@@ -353,6 +355,10 @@ def _config_from_args(args: argparse.Namespace, rec: Recording) -> tuple[Pipelin
         kw['parallel_line_sigma'] = float(params['parallel_line_sigma'])
     if args.parallel_line_sigma is not None:
         kw['parallel_line_sigma'] = args.parallel_line_sigma
+    if 'track_map_cross' in params:
+        kw['track_map_cross'] = bool(params['track_map_cross'])
+    if args.track_map_cross is not None:
+        kw['track_map_cross'] = args.track_map_cross == 'true'
     for key in ('odom_sigma_fixed', 'odom_sigma_rate'):
         if getattr(args, key) is not None:
             kw[key] = tuple(float(v) for v in getattr(args, key).split(','))

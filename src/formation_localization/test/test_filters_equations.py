@@ -143,7 +143,7 @@ def test_md_update_equals_exact_conditioning_on_a_linear_case():
     x1_pred, p1_pred = f @ x0_post, f @ p0_post @ f.T + q
     nu1 = z1 - h1 @ x1_pred - g1 @ y_hat[set1]
     nu0_post = z0 - h0 @ x0_post - g0 @ y_hat[set0]
-    dx1, p1, nis, _ = flt.md_update(p1_pred, nu1, nu0_post, h1, h0, g1, g0, r_e, f, q,
+    dx1, p1, nis, *_ = flt.md_update(p1_pred, nu1, nu0_post, h1, h0, g1, g0, r_e, f, q,
                                  p_m[np.ix_(set1, set1)], p_m[np.ix_(set1, set0)], p_m[np.ix_(set0, set0)])
     np.testing.assert_allclose(x1_pred + dx1, x1_exact, atol=1e-9)
     np.testing.assert_allclose(p1, p1_exact, atol=1e-9)
@@ -209,11 +209,11 @@ def test_md_update_augmented_equals_exact_conditioning_with_white_noise_at_both_
     """
     for seed in (3, 11, 29):
         (x_exact, p_exact), x1_pred, args, eps0 = _two_step_white_noise_case(seed)
-        dx, p1, nis, _ = flt.md_update(*args, variant='augmented', prev_obs=eps0)
+        dx, p1, nis, *_ = flt.md_update(*args, variant='augmented', prev_obs=eps0)
         np.testing.assert_allclose(x1_pred + dx, x_exact, atol=1e-9)
         np.testing.assert_allclose(p1, p_exact, atol=1e-9)
-        _, p_paper, _, _ = flt.md_update(*args, variant='paper')
-        _, p_prev, _, _ = flt.md_update(*args, variant='previous_noise')
+        _, p_paper, *_ = flt.md_update(*args, variant='paper')
+        _, p_prev, *_ = flt.md_update(*args, variant='previous_noise')
         # paper: under-counts the noise -> smaller covariance than the exact one (over-confident)
         assert np.trace(p_paper) < np.trace(p_exact) - 1e-3
         assert not np.allclose(p_prev, p_exact, atol=1e-4)
@@ -252,3 +252,72 @@ def test_ekf_update_differs_from_exact_when_map_noise_is_correlated():
     exact = np.linalg.inv(np.linalg.inv(p) + np.linalg.inv(p_f))  # the same map error seen twice adds nothing
     np.testing.assert_allclose(p1, exact, atol=1e-12)
     assert np.trace(p2) < 0.8 * np.trace(exact)
+
+
+def _resighting_run(u: np.ndarray, sys: dict, track: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Run plain (k=0) -> MD (k=1, other features) -> MD (k=2, the k=0 features again) on the linear
+    system ``sys`` for the underlying vector u = [x0, v0, v1, m]; return (x2 true, x̂2⁺, P2⁺)."""
+    n, p_m, m_hat = sys['n'], sys['p_m'], sys['m_hat']
+    x0, v0, v1, m = u[:n], u[n:2 * n], u[2 * n:3 * n], u[3 * n:]
+    f, q, hs, gs, cols = sys['f'], sys['q'], sys['h'], sys['g'], sys['cols']
+    xs = [x0, f @ x0 + v0]
+    xs.append(f @ xs[1] + v1)
+    zs = [hs[k] @ xs[k] + gs[k] @ m[cols[k]] for k in range(3)]
+    # k = 0: plain update (map noise white: exact while Cov(x, m) = 0), its cross-covariance with m
+    x_hat, p = sys['mu0'], sys['p0']
+    nu = zs[0] - hs[0] @ x_hat - gs[0] @ m_hat[cols[0]]
+    s = hs[0] @ p @ hs[0].T + gs[0] @ p_m[np.ix_(cols[0], cols[0])] @ gs[0].T
+    k = np.linalg.solve(s, hs[0] @ p).T
+    p_rm = -k @ (hs[0] @ np.zeros((n, m.size)) + gs[0] @ p_m[cols[0]])
+    a = np.eye(n) - k @ hs[0]
+    x_hat, p = x_hat + k @ nu, a @ p @ a.T + k @ gs[0] @ p_m[np.ix_(cols[0], cols[0])] @ gs[0].T @ k.T
+    for step in (1, 2):
+        x_post_prev = x_hat
+        x_hat, p, p_rm = f @ x_hat, f @ p @ f.T + q, f @ p_rm
+        nu_k = zs[step] - hs[step] @ x_hat - gs[step] @ m_hat[cols[step]]
+        nu_k1 = zs[step - 1] - hs[step - 1] @ x_post_prev - gs[step - 1] @ m_hat[cols[step - 1]]
+        cross = flt.MapCross(p_rm, p_m, cols[step], cols[step - 1]) if track else None
+        c_k, c_k1 = cols[step], cols[step - 1]
+        dx, p, _, _, p_rm_new = flt.md_update(
+            p, nu_k, nu_k1, hs[step], hs[step - 1], gs[step], gs[step - 1], np.zeros((c_k.size, c_k.size)), f, q,
+            p_m[np.ix_(c_k, c_k)], p_m[np.ix_(c_k, c_k1)], p_m[np.ix_(c_k1, c_k1)], variant='paper', map_cross=cross)
+        x_hat = x_hat + dx
+        p_rm = p_rm_new if track else p_rm
+    return xs[2], x_hat, p
+
+
+def test_md_update_with_map_cross_is_consistent_when_a_feature_is_seen_again_after_a_gap():
+    """Features paired at k=0, others at k=1, the first ones again at k=2 (a lost message, a gap in view).
+
+    The MD-EKF difference at k=2 regresses on the k=1 features only, so the k=0 features' map error
+    enters r_2 as new information although the state absorbed it at k=0. With ``map_cross`` the
+    state-map cross-covariance accounts for it and the filter's P equals its error's exact covariance
+    (the filter is affine in the data: the covariance follows from the Cholesky columns of the prior);
+    the paper's update (no cross-covariance) reports a covariance smaller than its error's in some
+    direction (over-confident).
+    """
+    for seed in (5, 17, 23):
+        rng = np.random.default_rng(seed)
+        n, nf = 3, 4
+        l = np.tril(rng.normal(size=(2 * nf, 2 * nf)))
+        p_m = 0.05 * (l @ l.T) + 0.2 * np.ones((2 * nf, 2 * nf)) + 0.01 * np.eye(2 * nf)
+        cols = [np.arange(4), np.arange(4, 8), np.arange(4)]
+        sys = {'n': n, 'p_m': p_m, 'm_hat': rng.normal(size=2 * nf), 'f': np.eye(n) + 0.1 * rng.normal(size=(n, n)),
+               'q': spd(rng, n, 0.01), 'h': [rng.normal(size=(4, n)) for _ in range(3)],
+               'g': [np.eye(4) + 0.2 * rng.normal(size=(4, 4)) for _ in range(3)], 'cols': cols,
+               'mu0': rng.normal(size=n), 'p0': spd(rng, n, 0.5)}
+        mean = np.r_[sys['mu0'], np.zeros(2 * n), sys['m_hat']]
+        cov = np.zeros((mean.size, mean.size))
+        cov[:n, :n], cov[n:2 * n, n:2 * n], cov[2 * n:3 * n, 2 * n:3 * n] = sys['p0'], sys['q'], sys['q']
+        cov[3 * n:, 3 * n:] = p_m
+        chol = np.linalg.cholesky(cov)
+        for track in (True, False):
+            x_true, x_hat, p = _resighting_run(mean, sys, track)
+            e0 = x_true - x_hat
+            cols_e = [(lambda r: r[0] - r[1])(_resighting_run(mean + chol[:, j], sys, track)) - e0
+                      for j in range(mean.size)]
+            true_cov = sum(np.outer(c, c) for c in cols_e)
+            if track:
+                np.testing.assert_allclose(p, true_cov, atol=1e-9)
+            else:
+                assert np.linalg.eigvalsh(p - true_cov).min() < -1e-3 * np.trace(true_cov)

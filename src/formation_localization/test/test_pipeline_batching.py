@@ -140,7 +140,7 @@ def test_corners_are_fused_but_not_in_the_update_by_default():
     corner = FeatureSet(np.array([POINT]), np.array([[2.0, 2.0]]), np.eye(2)[None] * 1e-4, np.zeros((1, 4)), [-1])
     for with_corners in (False, True):
         pipe = _pipeline(update_with_corners=with_corners)
-        pipe.filter.map = _room_with_corner()
+        pipe.filter.set_map(_room_with_corner())
         pipe.map = pipe.filter.map
         fs = _obs(ROOM[:2])
         both = FeatureSet(np.r_[fs.types, corner.types], np.r_[fs.params, corner.params],

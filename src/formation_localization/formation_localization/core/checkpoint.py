@@ -1,7 +1,8 @@
 """The leader's filter checkpoint: what a restarted md_ekf needs to resume where it stopped.
 
 The node writes, at most every ``checkpoint_period``, the formation state x_R, its covariance P_R,
-the Schmidt cross-covariance P_RM, the stamp and, per robot, the odometry pose used at that cycle.
+the cross-covariance P_RM with the map (schmidt; md_ekf with track_map_cross), the stamp and, per
+robot, the odometry pose used at that cycle.
 A restarted node loads it before the first cycle; its first prediction then integrates each
 robot's odometry from that pose to the current one (the odometry kept running), with the process
 noise of the whole distance travelled meanwhile — the same prediction as if the node had never
@@ -26,7 +27,7 @@ class Checkpoint:
     stamp: float                 # of the last cycle [s]
     x: np.ndarray                # leader-centric formation state (3m,)
     p: np.ndarray                # its covariance (3m, 3m)
-    p_rm: np.ndarray             # cross-covariance with the map (3m, 2n), zeros unless schmidt
+    p_rm: np.ndarray             # cross-covariance with the map (3m, 2n): schmidt, md_ekf track_map_cross
     odom: np.ndarray             # per robot, the odometry pose [x, y, yaw] used at that cycle (m, 3)
 
 

@@ -172,9 +172,11 @@ def plain_update(p: np.ndarray, nu: np.ndarray, h_r: np.ndarray, g_f: np.ndarray
 def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndarray, h_r_k1: np.ndarray,
               g_k: np.ndarray, g_k1: np.ndarray, r_e: np.ndarray, f_k1: np.ndarray, q_k1: np.ndarray,
               p_m_k: np.ndarray, p_m_kk1: np.ndarray, p_m_k1: np.ndarray, r_e_k1: np.ndarray | None = None,
-              variant: str = 'paper', prev_obs: 'ObservationNoisePosterior | None' = None
-              ) -> tuple[np.ndarray, np.ndarray, float, 'ObservationNoisePosterior']:
-    """Return (dx, P⁺, NIS, posterior of ε_k) of the MD-EKF update (paper eqs. 6-14), linearised data of k-1 and k.
+              variant: str = 'paper', prev_obs: 'ObservationNoisePosterior | None' = None,
+              map_cross: 'MapCross | None' = None
+              ) -> tuple[np.ndarray, np.ndarray, float, 'ObservationNoisePosterior', np.ndarray | None]:
+    """Return (dx, P⁺, NIS, posterior of ε_k, P_RM⁺ or None) of the MD-EKF update (paper eqs. 6-14),
+    linearised data of k-1 and k.
 
     variant 'paper': eqs. 6-14 as published (the k-1 observation noise is not in w_k);
     'augmented': the k-1 observation noise ε_{k-1} (in ν_{k-1}, hence in r_k as -Λ ε_{k-1}) is
@@ -185,6 +187,14 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
     at both steps (tested against joint conditioning);
     'previous_noise': adds Λ H_E P_E,k-1 H_Eᵀ Λᵀ to P_w; 'regularised': Λ regresses the whole
     k noise (map + observations) on the whole k-1 noise. All three coincide when P_E,k-1 = 0.
+
+    ``map_cross`` (beyond the paper): the predicted state's cross-covariance with the whole map
+    (``MapCross``). The map noise left in r_k, B m with B = G_{F_k} E_k - Λ G_{F_{k-1}} E_{k-1} (E the
+    column selections; Cov(B m) = G P_n Gᵀ, eq. 8), is then correlated with the state error through
+    P_RM Bᵀ, added to C; P_RM⁺ = P_RM - K (H* P_RM + B P_M) is returned. The paper takes this
+    cross-covariance as zero, which holds while the map noise is a first-order Markov process in
+    time; a feature seen before k-1, missed at k-1 and seen again at k (a lost message, a gap in
+    view) breaks it: its noise enters r_k as new information the state has already absorbed.
 
     nu_k (d_k,), nu_k1 (d_{k-1},): residuals; h_r_* (d, 3m); g_* (d, 2F); r_e (d_k, d_k) current
     observation noise H_E P_E H_Eᵀ; f_k1, q_k1 (3m, 3m) motion Jacobian / noise from k-1 to k;
@@ -214,9 +224,32 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
         r = r + lam @ prev_obs.mean  # E[-Λ ε_{k-1} | past] = -Λ ε̂
         noise = noise + lam @ prev_obs.covariance @ lam.T
         c = c - prev_obs.cross @ lam.T  # Cov(e_R, -Λ ε_{k-1})
+    if map_cross is not None:
+        c = c + differenced_map_cross(map_cross, g_k, g_k1, lam)
     k, s = md_gain(p, h_star, noise, c)  # eq. 14
     nis = float(r @ np.linalg.solve(s, r))
-    return k @ r, joseph_update(p, h_star, noise, k, c), nis, observation_noise_posterior(k, s, r, r_e)
+    p_rm_new = None
+    if map_cross is not None:
+        b_pm = g_k @ map_cross.p_m[map_cross.cols_k] - lam @ (g_k1 @ map_cross.p_m[map_cross.cols_k1])
+        p_rm_new = map_cross.p_rm - k @ (h_star @ map_cross.p_rm + b_pm)
+    return (k @ r, joseph_update(p, h_star, noise, k, c), nis, observation_noise_posterior(k, s, r, r_e),
+            p_rm_new)
+
+
+@dataclass
+class MapCross:
+    """The predicted state's cross-covariance with the whole map and where the paired features sit in it."""
+
+    p_rm: np.ndarray  # (3m, 2n) Cov(e_R, m)
+    p_m: np.ndarray  # (2n, 2n) the map's joint covariance
+    cols_k: np.ndarray  # (2F_k,) map columns of the features paired at k
+    cols_k1: np.ndarray  # (2F_{k-1},) ... at k-1
+
+
+def differenced_map_cross(mc: MapCross, g_k: np.ndarray, g_k1: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """Return Cov(e_R, B m) = P_RM Bᵀ, B m = G_{F_k} n_k - Λ G_{F_{k-1}} n_{k-1} the map noise in r_k
+    (eq. 9), (3m, d_k). Zero in the paper (the map noise Markov in time); see md_update."""
+    return mc.p_rm[:, mc.cols_k] @ g_k.T - (mc.p_rm[:, mc.cols_k1] @ g_k1.T) @ lam.T
 
 
 @dataclass
@@ -383,7 +416,8 @@ class FormationFilter:
     """
 
     def __init__(self, name: str, x_r: np.ndarray, p_r: np.ndarray, stochastic_map: StochasticMap,
-                 md_variant: str = DEFAULT_MD_VARIANT, parallel_line_sigma: float = 0.0) -> None:
+                 md_variant: str = DEFAULT_MD_VARIANT, parallel_line_sigma: float = 0.0,
+                 track_map_cross: bool = False) -> None:
         if name not in FILTERS:
             raise ValueError(f'unknown filter {name!r}; expected one of {", ".join(FILTERS)}')
         if md_variant not in MD_VARIANTS:
@@ -391,6 +425,10 @@ class FormationFilter:
         if not (np.isfinite(parallel_line_sigma) and parallel_line_sigma >= 0.0):
             raise ValueError(f'parallel_line_sigma must be finite and >= 0, got {parallel_line_sigma}')
         self.md_variant = md_variant
+        # md_ekf: keep Cov(x_R, map) (P_RM, as schmidt does) and use it in the differenced update
+        # (md_update's map_cross); its first update, and any after one without pairings, is then the
+        # consider update (equal to the plain one while P_RM = 0).
+        self.track_map_cross = bool(track_map_cross)
         # > 0: lines parallel within this many sigma share their position Jacobian's direction
         # (core.parallel_lines); 0: each line's own map angle (paper eq. 5). Not for 'joint',
         # which linearises at its refined map.
@@ -466,6 +504,8 @@ class FormationFilter:
                 out = self._update_schmidt(lin)
             elif self.name == 'md_ekf' and self._previous is not None and len(self._previous.pairings):
                 out = self._update_md(lin)
+            elif self.name == 'md_ekf' and self.track_map_cross:
+                out = self._update_schmidt(lin)
             else:
                 out = self._update_plain(lin)
         except np.linalg.LinAlgError as exc:
@@ -505,11 +545,12 @@ class FormationFilter:
         prev = self._previous
         lin1 = _linearise(prev.x_post, prev.pairings, self.map, line_angles=self.line_angles)
         pm = self.map.joint_covariance
-        dx, p_new, nis, obs_noise = md_update(self.p, lin.nu, lin1.nu, lin.h_r, lin1.h_r, lin.g_f, lin1.g_f, lin.r_e,
-                                      self._f_acc, self._q_acc, pm[np.ix_(lin.cols, lin.cols)],
-                                      pm[np.ix_(lin.cols, lin1.cols)], pm[np.ix_(lin1.cols, lin1.cols)],
-                                      lin1.r_e, self.md_variant, prev.obs_noise)
-        return self._apply(dx), (p_new, nis, 'differenced', None, obs_noise, None)
+        cross = MapCross(self.p_rm, pm, lin.cols, lin1.cols) if self.track_map_cross else None
+        dx, p_new, nis, obs_noise, p_rm_new = md_update(
+            self.p, lin.nu, lin1.nu, lin.h_r, lin1.h_r, lin.g_f, lin1.g_f, lin.r_e, self._f_acc, self._q_acc,
+            pm[np.ix_(lin.cols, lin.cols)], pm[np.ix_(lin.cols, lin1.cols)], pm[np.ix_(lin1.cols, lin1.cols)],
+            lin1.r_e, self.md_variant, prev.obs_noise, cross)
+        return self._apply(dx), (p_new, nis, 'differenced', p_rm_new, obs_noise, None)
 
     def _update_schmidt(self, lin: _Linearisation):
         pm = self.map.joint_covariance
