@@ -3,7 +3,7 @@ md_ekf:
   ros__parameters:
     robots: [robot0, robot1, robot2]     # leader first
     filter: md_ekf                       # ekf | md_ekf | schmidt
-    md_variant: previous_noise           # previous_noise | augmented | paper | regularised (see README)
+    md_variant: consider                 # consider | previous_noise | augmented | paper | regularised (README)
     ic_probability: 0.99                 # individual compatibility gate [1]
     jc_probability: 0.99                 # joint compatibility gate [1]
     # initial absolute poses in map, [x, y, yaw] per robot [m, m, rad] (office_door start, 1.5 m wedge)

@@ -41,7 +41,7 @@ WARN_THROTTLE = 5.0  # [s]
 DEFAULTS = {
     'robots': ['robot0', 'robot1', 'robot2'],
     'filter': 'md_ekf',
-    'md_variant': 'previous_noise',
+    'md_variant': 'consider',
     'ic_probability': 0.99,
     'jc_probability': 0.99,
     'initial_poses': [0.0] * 9,
@@ -65,7 +65,7 @@ DEFAULTS = {
 DESCRIPTIONS = {
     'robots': 'robot ids, leader first',
     'filter': 'update: ekf | md_ekf | schmidt | joint (formation + map EKF, beyond the paper)',
-    'md_variant': 'MD-EKF noise model: augmented | paper | previous_noise | regularised',
+    'md_variant': 'MD-EKF noise model: consider | previous_noise | augmented | paper | regularised',
     'ic_probability': 'individual compatibility chi-square confidence [1]',
     'jc_probability': 'joint compatibility chi-square confidence [1]',
     'initial_poses': 'initial absolute poses in map, [x, y, yaw] per robot [m, m, rad]',

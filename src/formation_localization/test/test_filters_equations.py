@@ -254,36 +254,70 @@ def test_ekf_update_differs_from_exact_when_map_noise_is_correlated():
     assert np.trace(p2) < 0.8 * np.trace(exact)
 
 
-def _resighting_run(u: np.ndarray, sys: dict, track: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+
+def _resighting_run(u: np.ndarray, sys: dict, track: bool, variant: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Run plain (k=0) -> MD (k=1, other features) -> MD (k=2, the k=0 features again) on the linear
-    system ``sys`` for the underlying vector u = [x0, v0, v1, m]; return (x2 true, x̂2⁺, P2⁺)."""
-    n, p_m, m_hat = sys['n'], sys['p_m'], sys['m_hat']
-    x0, v0, v1, m = u[:n], u[n:2 * n], u[2 * n:3 * n], u[3 * n:]
+    system ``sys`` for the underlying vector u = [x0, v0, v1, m, ε0, ε1, ε2]; return (x2, x̂2⁺, P2⁺)."""
+    n, p_m, m_hat, r = sys['n'], sys['p_m'], sys['m_hat'], sys['r']
+    nm = p_m.shape[0]
+    x0, v0, v1, m = u[:n], u[n:2 * n], u[2 * n:3 * n], u[3 * n:3 * n + nm]
+    eps = [u[3 * n + nm + 4 * k:3 * n + nm + 4 * k + 4] for k in range(3)]
     f, q, hs, gs, cols = sys['f'], sys['q'], sys['h'], sys['g'], sys['cols']
     xs = [x0, f @ x0 + v0]
     xs.append(f @ xs[1] + v1)
-    zs = [hs[k] @ xs[k] + gs[k] @ m[cols[k]] for k in range(3)]
-    # k = 0: plain update (map noise white: exact while Cov(x, m) = 0), its cross-covariance with m
-    x_hat, p = sys['mu0'], sys['p0']
-    nu = zs[0] - hs[0] @ x_hat - gs[0] @ m_hat[cols[0]]
-    s = hs[0] @ p @ hs[0].T + gs[0] @ p_m[np.ix_(cols[0], cols[0])] @ gs[0].T
-    k = np.linalg.solve(s, hs[0] @ p).T
-    p_rm = -k @ (hs[0] @ np.zeros((n, m.size)) + gs[0] @ p_m[cols[0]])
-    a = np.eye(n) - k @ hs[0]
-    x_hat, p = x_hat + k @ nu, a @ p @ a.T + k @ gs[0] @ p_m[np.ix_(cols[0], cols[0])] @ gs[0].T @ k.T
+    zs = [hs[k] @ xs[k] + gs[k] @ m[cols[k]] + eps[k] for k in range(3)]
+    # k = 0: plain update (map noise white: exact while Cov(x, m) = 0), then its cross-covariance with m
+    p_ff = p_m[np.ix_(cols[0], cols[0])]
+    k = np.linalg.solve(hs[0] @ sys['p0'] @ hs[0].T + gs[0] @ p_ff @ gs[0].T + r[0], hs[0] @ sys['p0']).T
+    nu = zs[0] - hs[0] @ sys['mu0'] - gs[0] @ m_hat[cols[0]]
+    dx, p, _, obs = flt.plain_update(sys['p0'], nu, hs[0], gs[0], p_ff, r[0])
+    x_hat, p_rm = sys['mu0'] + dx, -k @ gs[0] @ p_m[cols[0]]
     for step in (1, 2):
         x_post_prev = x_hat
         x_hat, p, p_rm = f @ x_hat, f @ p @ f.T + q, f @ p_rm
-        nu_k = zs[step] - hs[step] @ x_hat - gs[step] @ m_hat[cols[step]]
-        nu_k1 = zs[step - 1] - hs[step - 1] @ x_post_prev - gs[step - 1] @ m_hat[cols[step - 1]]
-        cross = flt.MapCross(p_rm, p_m, cols[step], cols[step - 1]) if track else None
+        obs.cross = f @ obs.cross
         c_k, c_k1 = cols[step], cols[step - 1]
-        dx, p, _, _, p_rm_new = flt.md_update(
-            p, nu_k, nu_k1, hs[step], hs[step - 1], gs[step], gs[step - 1], np.zeros((c_k.size, c_k.size)), f, q,
-            p_m[np.ix_(c_k, c_k)], p_m[np.ix_(c_k, c_k1)], p_m[np.ix_(c_k1, c_k1)], variant='paper', map_cross=cross)
+        nu_k = zs[step] - hs[step] @ x_hat - gs[step] @ m_hat[c_k]
+        nu_k1 = zs[step - 1] - hs[step - 1] @ x_post_prev - gs[step - 1] @ m_hat[c_k1]
+        cross = flt.MapCross(p_rm, p_m, c_k, c_k1) if track else None
+        dx, p, _, obs, p_rm_new = flt.md_update(
+            p, nu_k, nu_k1, hs[step], hs[step - 1], gs[step], gs[step - 1], r[step], f, q,
+            p_m[np.ix_(c_k, c_k)], p_m[np.ix_(c_k, c_k1)], p_m[np.ix_(c_k1, c_k1)], r[step - 1],
+            variant=variant, prev_obs=obs, map_cross=cross)
         x_hat = x_hat + dx
         p_rm = p_rm_new if track else p_rm
     return xs[2], x_hat, p
+
+
+def _resighting_case(seed: int, obs_scale: float) -> tuple[dict, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    n, nf = 3, 4
+    l = np.tril(rng.normal(size=(2 * nf, 2 * nf)))
+    p_m = 0.05 * (l @ l.T) + 0.2 * np.ones((2 * nf, 2 * nf)) + 0.01 * np.eye(2 * nf)
+    sys = {'n': n, 'p_m': p_m, 'm_hat': rng.normal(size=2 * nf), 'f': np.eye(n) + 0.1 * rng.normal(size=(n, n)),
+           'q': spd(rng, n, 0.01), 'h': [rng.normal(size=(4, n)) for _ in range(3)],
+           'g': [np.eye(4) + 0.2 * rng.normal(size=(4, 4)) for _ in range(3)],
+           'cols': [np.arange(4), np.arange(4, 8), np.arange(4)],
+           'mu0': rng.normal(size=n), 'p0': spd(rng, n, 0.5), 'r': [spd(rng, 4, obs_scale) for _ in range(3)]}
+    blocks = [sys['p0'], sys['q'], sys['q'], p_m] + sys['r']
+    cov = np.zeros((sum(b.shape[0] for b in blocks),) * 2)
+    i = 0
+    for b in blocks:
+        cov[i:i + b.shape[0], i:i + b.shape[0]] = b
+        i += b.shape[0]
+    mean = np.r_[sys['mu0'], np.zeros(2 * n), sys['m_hat'], np.zeros(12)]
+    w, v = np.linalg.eigh(cov)  # a square root L Lᵀ = cov (PSD: the ε blocks are 0 without observation noise)
+    return sys, mean, v * np.sqrt(np.clip(w, 0.0, None))
+
+
+def _filter_and_true_covariance(sys, mean, chol, track, variant):
+    """The filter's P and its error's exact covariance (the filter is affine in the data, so the
+    error's covariance follows from running it on the prior's Cholesky columns)."""
+    x_true, x_hat, p = _resighting_run(mean, sys, track, variant)
+    e0 = x_true - x_hat
+    cols_e = [(lambda out: out[0] - out[1])(_resighting_run(mean + chol[:, j], sys, track, variant)) - e0
+              for j in range(mean.size)]
+    return p, sum(np.outer(c, c) for c in cols_e)
 
 
 def test_md_update_with_map_cross_is_consistent_when_a_feature_is_seen_again_after_a_gap():
@@ -291,33 +325,28 @@ def test_md_update_with_map_cross_is_consistent_when_a_feature_is_seen_again_aft
 
     The MD-EKF difference at k=2 regresses on the k=1 features only, so the k=0 features' map error
     enters r_2 as new information although the state absorbed it at k=0. With ``map_cross`` the
-    state-map cross-covariance accounts for it and the filter's P equals its error's exact covariance
-    (the filter is affine in the data: the covariance follows from the Cholesky columns of the prior);
-    the paper's update (no cross-covariance) reports a covariance smaller than its error's in some
-    direction (over-confident).
+    state-map cross-covariance accounts for it: without observation noise, P equals the error's exact
+    covariance; the paper's update (no cross-covariance) reports a covariance smaller than its
+    error's in some direction (over-confident).
     """
     for seed in (5, 17, 23):
-        rng = np.random.default_rng(seed)
-        n, nf = 3, 4
-        l = np.tril(rng.normal(size=(2 * nf, 2 * nf)))
-        p_m = 0.05 * (l @ l.T) + 0.2 * np.ones((2 * nf, 2 * nf)) + 0.01 * np.eye(2 * nf)
-        cols = [np.arange(4), np.arange(4, 8), np.arange(4)]
-        sys = {'n': n, 'p_m': p_m, 'm_hat': rng.normal(size=2 * nf), 'f': np.eye(n) + 0.1 * rng.normal(size=(n, n)),
-               'q': spd(rng, n, 0.01), 'h': [rng.normal(size=(4, n)) for _ in range(3)],
-               'g': [np.eye(4) + 0.2 * rng.normal(size=(4, 4)) for _ in range(3)], 'cols': cols,
-               'mu0': rng.normal(size=n), 'p0': spd(rng, n, 0.5)}
-        mean = np.r_[sys['mu0'], np.zeros(2 * n), sys['m_hat']]
-        cov = np.zeros((mean.size, mean.size))
-        cov[:n, :n], cov[n:2 * n, n:2 * n], cov[2 * n:3 * n, 2 * n:3 * n] = sys['p0'], sys['q'], sys['q']
-        cov[3 * n:, 3 * n:] = p_m
-        chol = np.linalg.cholesky(cov)
-        for track in (True, False):
-            x_true, x_hat, p = _resighting_run(mean, sys, track)
-            e0 = x_true - x_hat
-            cols_e = [(lambda r: r[0] - r[1])(_resighting_run(mean + chol[:, j], sys, track)) - e0
-                      for j in range(mean.size)]
-            true_cov = sum(np.outer(c, c) for c in cols_e)
-            if track:
-                np.testing.assert_allclose(p, true_cov, atol=1e-9)
-            else:
-                assert np.linalg.eigvalsh(p - true_cov).min() < -1e-3 * np.trace(true_cov)
+        sys, mean, chol = _resighting_case(seed, 0.0)
+        p, true_cov = _filter_and_true_covariance(sys, mean, chol, True, 'paper')
+        np.testing.assert_allclose(p, true_cov, atol=1e-9)
+        p, true_cov = _filter_and_true_covariance(sys, mean, chol, False, 'paper')
+        assert np.linalg.eigvalsh(p - true_cov).min() < -1e-3 * np.trace(true_cov)
+
+
+def test_md_update_consider_variant_is_exact_with_observation_noise_at_every_step():
+    """The same three steps with white observation noise at each: r_k holds -Λ ε_{k-1}, and the state
+    error is correlated with ε_{k-1} through the k-1 gain (Cov = -F K R). 'consider' keeps ε_{k-1} at
+    its prior and adds that cross-covariance: with map_cross its P is the error's exact covariance.
+    'previous_noise' (no cross-covariance) is over-confident: its P is below the true covariance by
+    more than 10 % in some direction (measured 25-32 % on these seeds)."""
+    for seed in (5, 17, 23):
+        sys, mean, chol = _resighting_case(seed, 0.3)
+        p, true_cov = _filter_and_true_covariance(sys, mean, chol, True, 'consider')
+        np.testing.assert_allclose(p, true_cov, atol=1e-9)
+        p, true_cov = _filter_and_true_covariance(sys, mean, chol, True, 'previous_noise')
+        whitened = np.linalg.solve(np.linalg.cholesky(true_cov), np.linalg.solve(np.linalg.cholesky(true_cov), p).T)
+        assert np.linalg.eigvalsh(0.5 * (whitened + whitened.T)).min() < 0.9

@@ -22,10 +22,14 @@ Updates (only the update differs between filters):
   P_E)) enter through H_E P_E H_Eᵀ: with a block-diagonal P this is identical to
   carrying y_E in the state (tested). The paper's w keeps only Γ v and G_F n_k,
   although r_k also holds -Λ ε_{k-1}, the previous observations' white noise; the
-  ``md_variant`` (``md_update``) decides: 'previous_noise' (default) adds its
-  covariance, 'augmented' also its posterior mean and cross-covariance with the
-  state (exact in the linear case), 'paper' leaves it out (over-confident once
-  the map noise differences out: the live door_opens replay, README).
+  ``md_variant`` (``md_update``) decides: 'consider' (default since session 9)
+  adds its covariance and its cross-covariance with the state, 'previous_noise'
+  its covariance only, 'augmented' also its posterior mean (exact in the linear
+  case without map_cross), 'paper' leaves it out (over-confident once the map
+  noise differences out: the live door_opens replay, README).
+  With ``track_map_cross`` (beyond the paper, md_update's map_cross) the state's
+  cross-covariance with the whole map, P_RM, is kept as in schmidt; the first
+  update is then the consider update.
   Observations of one scan may share a common error (``Pairings.offset/group``:
   the SICK's range offset): their cross-covariances enter H_E P_E H_Eᵀ.
   Steps the paper leaves open:
@@ -67,8 +71,8 @@ from formation_localization.core.measurement import linearized_measurement
 from formation_localization.core.parallel_lines import jacobian_line_angles
 
 FILTERS = ('ekf', 'md_ekf', 'schmidt', 'joint')
-MD_VARIANTS = ('augmented', 'paper', 'previous_noise', 'regularised')
-DEFAULT_MD_VARIANT = 'previous_noise'
+MD_VARIANTS = ('augmented', 'consider', 'paper', 'previous_noise', 'regularised')
+DEFAULT_MD_VARIANT = 'consider'
 
 
 # ----------------------------------------------------------------- paper equations
@@ -185,7 +189,11 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
     state (``ObservationNoisePosterior``). The innovation is r_k + Λ ε̂, Λ R⁺ Λᵀ is added to the
     noise and C becomes C - D Λᵀ. Exact for a linear system whose observations carry white noise
     at both steps (tested against joint conditioning);
-    'previous_noise': adds Λ H_E P_E,k-1 H_Eᵀ Λᵀ to P_w; 'regularised': Λ regresses the whole
+    'previous_noise': adds Λ H_E P_E,k-1 H_Eᵀ Λᵀ to P_w; 'consider': also Cov(e_R, -Λ ε_{k-1}) =
+    -D Λᵀ to C, D = Cov(e_R, ε_{k-1}) = -F K_{k-1} R_{k-1} (``prev_obs.cross``), ε_{k-1} kept at its
+    prior (mean 0): the consider-filter accounting, exact for a linear system with white
+    observation noise at every step (with ``map_cross``: also when features are seen again after
+    a gap; tested); 'regularised': Λ regresses the whole
     k noise (map + observations) on the whole k-1 noise. All three coincide when P_E,k-1 = 0.
 
     ``map_cross`` (beyond the paper): the predicted state's cross-covariance with the whole map
@@ -217,13 +225,15 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
     else:
         p_w = differenced_noise_covariance(lam, h_r_k1, f_k1, q_k1, g_k, p_n)  # eq. 12
         noise = p_w + r_e  # white part of r: w_k and the current observations (augmented state, eq. 3)
-        if variant == 'previous_noise' and r_e_k1 is not None:
+        if variant in ('previous_noise', 'consider') and r_e_k1 is not None:
             noise = noise + lam @ r_e_k1 @ lam.T
     c = correlation_term(q_k1, lam, h_r_k1, f_k1)
     if variant == 'augmented' and prev_obs is not None:
         r = r + lam @ prev_obs.mean  # E[-Λ ε_{k-1} | past] = -Λ ε̂
         noise = noise + lam @ prev_obs.covariance @ lam.T
         c = c - prev_obs.cross @ lam.T  # Cov(e_R, -Λ ε_{k-1})
+    if variant == 'consider' and prev_obs is not None:
+        c = c - prev_obs.cross @ lam.T  # Cov(e_R, -Λ ε_{k-1}); ε_{k-1} kept at its prior (mean 0, R_{k-1})
     if map_cross is not None:
         c = c + differenced_map_cross(map_cross, g_k, g_k1, lam)
     k, s = md_gain(p, h_star, noise, c)  # eq. 14
@@ -567,7 +577,8 @@ class FormationFilter:
                  + k @ lin.r_e @ k.T)
         p_new = 0.5 * (p_new + p_new.T)
         p_rm_new = a @ self.p_rm + b @ pm[lin.cols, :]
-        return self._apply(k @ lin.nu), (p_new, nis, 'consider', p_rm_new, None, None)
+        obs_noise = observation_noise_posterior(k, s, lin.nu, lin.r_e)  # md_ekf's next step may use it
+        return self._apply(k @ lin.nu), (p_new, nis, 'consider', p_rm_new, obs_noise, None)
 
     def _update_joint(self, lin: _Linearisation):
         n, m = self.x.size, self.p_mm.shape[0]
