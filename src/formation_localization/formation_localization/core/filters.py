@@ -193,8 +193,8 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
     -D Λᵀ to C, D = Cov(e_R, ε_{k-1}) = -F K_{k-1} R_{k-1} (``prev_obs.cross``), ε_{k-1} kept at its
     prior (mean 0): the consider-filter accounting, exact for a linear system with white
     observation noise at every step (with ``map_cross``: also when features are seen again after
-    a gap; tested); 'regularised': Λ regresses the whole
-    k noise (map + observations) on the whole k-1 noise. All three coincide when P_E,k-1 = 0.
+    a gap; tested); 'regularised': Λ regresses the whole k noise (map + observations) on the
+    whole k-1 noise. All coincide when P_E,k-1 = 0.
 
     ``map_cross`` (beyond the paper): the predicted state's cross-covariance with the whole map
     (``MapCross``). The map noise left in r_k, B m with B = G_{F_k} E_k - Λ G_{F_{k-1}} E_{k-1} (E the
