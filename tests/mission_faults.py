@@ -3,8 +3,9 @@
 Session 5: the mission completes under the relay (goal at 114.5 s, 0 collisions, 1 run) but the MD-EKF
 is at or below the NEES bound on 76.6 % of the steps, below NEES_FRACTION. Session 8 (5 runs): goal
 in 4, a follower-follower collision at t = 13.4 s in 1; NEES fraction 0.42-0.93 (1 of 4 >= 0.9; README
-"Reliability"). Session 9 (md_ekf's cross-covariances), 3 runs: NEES 0.927, 0.978, 0.953, goal in 2, and
-in one the leader stood 2.0 m before the goal to the 200 s limit (README "Reliability"). Run it by hand
+"Reliability"). Session 9 (md_ekf's cross-covariances), 5 runs: NEES 0.927, 0.978, 0.953, 0.967, 0.871, goal in 3;
+two stands to the 200 s limit: the leader 2.0 m before the goal, and the door-mouth deadlock (leader
+and robot1 facing each other 0.63 m apart at the door; README "Reliability"). Run it by hand
 with `pytest tests/mission_faults.py -k loss` (~2-4 min).
 
 Killed nodes are tested by tests/test_faults.py (collected; it does not need the mission to reach
