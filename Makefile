@@ -23,6 +23,10 @@ build: $(BUILD_STAMP)
 $(BUILD_STAMP): $(VENV_STAMP) $(SOURCES)
 	$(ENV) colcon build --symlink-install --event-handlers console_cohesion- summary+ 2>&1 | grep -v "doesn't contain any 'local_setup" ; \
 	  test "$${PIPESTATUS[0]}" -eq 0
+	# This machine's environment sets PYTHONDONTWRITEBYTECODE, so without this every node start would
+	# compile the packages' sources again (symlink install: they are imported from src/); measured
+	# 0.47-0.55 s -> 0.27-0.33 s for the follower's imports under load (README "Reliability").
+	env -u PYTHONDONTWRITEBYTECODE .venv/bin/python -m compileall -q src tooling > /dev/null
 	touch $@
 
 test: build
