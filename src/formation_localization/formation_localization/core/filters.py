@@ -577,7 +577,8 @@ class FormationFilter:
                  + k @ lin.r_e @ k.T)
         p_new = 0.5 * (p_new + p_new.T)
         p_rm_new = a @ self.p_rm + b @ pm[lin.cols, :]
-        obs_noise = observation_noise_posterior(k, s, lin.nu, lin.r_e)  # md_ekf's next step may use it
+        # md_ekf's consider first step: its next (differenced) step needs ε's cross-covariance; schmidt never does
+        obs_noise = observation_noise_posterior(k, s, lin.nu, lin.r_e) if self.name == 'md_ekf' else None
         return self._apply(k @ lin.nu), (p_new, nis, 'consider', p_rm_new, obs_noise, None)
 
     def _update_joint(self, lin: _Linearisation):
