@@ -64,7 +64,7 @@ def check_common(summary: dict) -> None:
     brief = {k: summary[k] for k in ('outcome', 'collisions', 'mission_time_s', 'wall_time_s', 'replans',
                                      'nees_below_upper_fraction', 'position_rmse_m', 'max_waypoint_jump',
                                      'collision_events')}
-    assert summary['goal_reached'], brief
+    assert summary['goal_reached'], {**brief, 'end_state': summary.get('end_state')}
     assert summary['collisions'] == 0, brief
     assert summary['filter'] == 'md_ekf'
     assert summary['state_samples'] > 100

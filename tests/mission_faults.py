@@ -65,7 +65,7 @@ def finish(proc: subprocess.Popen, results: pathlib.Path) -> dict:
 
 def check_mission(summary: dict) -> None:
     brief = {k: summary.get(k) for k in ('outcome', 'collisions', 'mission_time_s', 'nees_below_upper_fraction')}
-    assert summary['goal_reached'], brief
+    assert summary['goal_reached'], {**brief, 'end_state': summary.get('end_state')}
     assert summary['collisions'] == 0, brief
 
 

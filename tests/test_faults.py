@@ -108,6 +108,19 @@ def kill(launch: subprocess.Popen, *needles: str) -> tuple[int, float]:
     return pid, time.monotonic()
 
 
+def machine_load(token: str) -> str:
+    """The load average and the formation processes not of this test (a restart measured under what load)."""
+    others = 0
+    for entry in pathlib.Path('/proc').iterdir():
+        try:
+            if entry.name.isdigit() and b'formation' in (entry / 'cmdline').read_bytes() \
+                    and f'FORMATION_TEST_TOKEN={token}'.encode() not in (entry / 'environ').read_bytes():
+                others += 1
+        except OSError:
+            continue
+    return f'load average {os.getloadavg()}, {others} formation processes of other runs'
+
+
 def wait_started(watcher: subprocess.Popen, launch: subprocess.Popen) -> None:
     ok = wait_for(lambda: len(lines(watcher, '/formation/state')) >= 40, 120.0)
     assert ok, 'mission did not start\n' + launch.log_path.read_text()[-3000:]
@@ -193,7 +206,7 @@ def test_killed_md_ekf_stops_the_followers_and_resumes_from_its_checkpoint(spawn
     assert error < RESUME_ERROR, error
 
 
-def test_killed_follower_controller_robot_stops_by_command_timeout_and_rejoins(spawn, tmp_path):
+def test_killed_follower_controller_robot_stops_by_command_timeout_and_rejoins(spawn, tmp_path, ros_env):
     """The sim stops a robot without a fresh cmd_vel for 0.5 s (a real base's watchdog); the restarted
     controller commands again within REJOIN_LIMIT of its process start."""
     watcher = spawn(WATCH + ['/robot1/cmd_vel:geometry_msgs/msg/Twist:linear.x,angular.z',
@@ -208,9 +221,12 @@ def test_killed_follower_controller_robot_stops_by_command_timeout_and_rejoins(s
              if killed + wall(2.0) < t < restarted]
     assert still and all(abs(v) < 1e-6 and abs(w) < 1e-6 for _, v, w in still), still[:5]
     back = min(t for t, *_ in lines(watcher, '/robot1/cmd_vel') if t > restarted)
+    # The node's own account (node_runtime.StartupTimeline): which part of the restart took the time.
+    timeline = [line for line in launch.log_path.read_text().splitlines() if 'startup after process start' in line]
+    load = machine_load(ros_env['FORMATION_TEST_TOKEN'])
     print(f'controller outage {restarted - killed:.2f} s, first command {back - restarted:.2f} s after the new '
-          f'process started')
-    assert back - restarted < REJOIN_LIMIT, back - restarted
+          f'process started (the watcher\'s clock); the controllers say: {timeline}; {load}')
+    assert back - restarted < REJOIN_LIMIT, (back - restarted, timeline, load)
 
 
 def test_mission_completes_after_a_follower_controller_restart(spawn, tmp_path):
@@ -228,7 +244,7 @@ def test_mission_completes_after_a_follower_controller_restart(spawn, tmp_path):
     brief = {k: summary.get(k) for k in ('outcome', 'collisions', 'mission_time_s', 'wall_time_s', 'min_clearance_m',
                                          'collision_events')}
     print(f'controller outage {restarted - killed:.2f} s (wall); {brief}')
-    assert summary['goal_reached'], brief
+    assert summary['goal_reached'], {**brief, 'end_state': summary.get('end_state')}
     assert summary['collisions'] == 0, brief
     assert summary['sim_timing']['lockstep']
     assert summary['sim_timing']['control_timeouts'] >= 1   # the barrier waited for the dead controller once

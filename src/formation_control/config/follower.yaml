@@ -19,6 +19,9 @@
     k_give_way: 1.5           # [N/m]
     f_give_way_max: 1.5       # [N] (above f_slot_max: it wins over the slot)
     give_way_path_timeout: 2.0  # a local path older than this is ignored [s]
+    stuck_speed: 0.05         # commanded |v| below this counts as standing [m/s] (core/recovery.py)
+    stuck_time: 3.0           # standing this long is stuck: static obstacles then only centre the robot [s]; 0 = off
+    recovery_time: 5.0        # a recovery lasts this long [s]
     scan_topic: ''            # empty: /<robot_id>/scan
     cmd_vel_topic: ''         # empty: /<robot_id>/cmd_vel
     # Spring-damper gains (README "Model and gains")

@@ -21,6 +21,7 @@ from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
 from formation_control.core.give_way import give_way_force, path_ahead
+from formation_control.core.recovery import RecoveryParams, StuckMonitor
 from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command,
                                            integrate_commands, pose_at_stamp, scan_geometry_ok, scan_to_points,
                                            teammate_sigma, without_teammates)
@@ -30,6 +31,7 @@ from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGN
                                           STATE_QOS, WARN_THROTTLE, ConfigError, declare,
                                           declare_controller_params, declare_formation_frame, diagnostic_array,
                                           checked_path, run, stamp_seconds, twist)
+from formation_control.node_runtime import StartupTimeline
 
 SIGHT_MEMORY = 2.0  # scans of the last this many seconds feed the follower's sight tests [s]
 TEAMMATE_LOOKAHEAD = 0.6  # the guard also sees each teammate where its velocity takes it in this time [s]
@@ -73,6 +75,18 @@ class FollowerNode(Node):
             if not (np.isfinite(value) and value >= 0.0):
                 raise ConfigError(f'parameter {name} must be finite and >= 0, got {value}')
             self._give_way[key] = value
+        recovery = RecoveryParams(
+            speed=float(declare(self, 'stuck_speed', RecoveryParams.speed,
+                                'a commanded |v| below this counts as standing (core/recovery.py) [m/s]')),
+            wait=float(declare(self, 'stuck_time', RecoveryParams.wait,
+                               'standing this long is stuck: static obstacles then only centre the robot on '
+                               'its way for recovery_time [s]; 0 = off')),
+            hold=float(declare(self, 'recovery_time', RecoveryParams.hold, 'a recovery lasts this long [s]')))
+        for name, value in (('stuck_speed', recovery.speed), ('stuck_time', recovery.wait),
+                            ('recovery_time', recovery.hold)):
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ConfigError(f'parameter {name} must be finite and >= 0, got {value}')
+        self._stuck = StuckMonitor(recovery)
         path_topic = str(declare(self, 'path_topic', '/formation/path_ahead',
                                  "the leader's path ahead (nav_msgs/Path, map frame, the leader node); empty: no give-way"))
         state_topic = str(declare(self, 'state_topic', '/formation/state', 'formation state topic'))
@@ -110,7 +124,7 @@ class FollowerNode(Node):
             'rejected_covariance_not_spd', 'rejected_missing_robot_id', 'stopped_missing', 'stopped_stale',
             'stopped_rejected', 'stopped_scan', 'commands', 'clamped', 'guard_slow', 'guard_stop',
             'scans_received', 'scans_rejected', 'stale_events', 'paths_received', 'paths_rejected',
-            'give_way_ticks')}
+            'give_way_ticks', 'recovery_ticks')}
         self._stop_reason = 'missing'
         self._was_stopped = True
 
@@ -122,6 +136,7 @@ class FollowerNode(Node):
             self.create_subscription(Path, path_topic, self._on_path, STATE_QOS)
         self.create_timer(self._dt, self._on_control_tick)
         self.create_timer(DIAGNOSTICS_PERIOD, self._on_diagnostics_tick)
+        self._startup = StartupTimeline(self, ('first_tick', 'first_state', 'first_scan'))
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -129,6 +144,7 @@ class FollowerNode(Node):
     def _on_state(self, msg: FormationState) -> None:
         """Validate and keep a formation state; a bad one stops the robot until a good one arrives."""
         self._counters['states_received'] += 1
+        self._startup.mark('first_state')
         try:
             checked = check_formation_state(list(msg.robot_ids), np.asarray(msg.state),
                                             np.asarray(msg.covariance), self._robot_id)
@@ -195,6 +211,7 @@ class FollowerNode(Node):
     def _on_scan(self, msg: LaserScan) -> None:
         """Keep the scan as points in base_link, with this robot's pose at the time."""
         self._counters['scans_received'] += 1
+        self._startup.mark('first_scan')
         if not scan_geometry_ok(msg.angle_min, msg.angle_increment, msg.range_min, msg.range_max):
             self._counters['scans_rejected'] += 1
             self.get_logger().warn('scan rejected (non-finite or implausible angles/ranges)',
@@ -217,6 +234,7 @@ class FollowerNode(Node):
         if reason == 'stale' and (not self._was_stopped or self._stop_reason != 'stale'):
             self._counters['stale_events'] += 1
         self._was_stopped, self._stop_reason = True, reason
+        self._stuck.reset()  # stopped on purpose: not stuck
         self._cmd[:] = 0.0
         self._cmd_hist.append((self._now(), 0.0, 0.0))
         self._u[:] = 0.0
@@ -225,6 +243,7 @@ class FollowerNode(Node):
 
     def _on_control_tick(self) -> None:
         """Publish this follower's command (zero if the state or scan cannot be trusted)."""
+        self._startup.mark('first_tick')  # the first /clock step under sim time
         now = self._now()
         if self._state is None:
             if self._reject_reason == 'missing':
@@ -272,10 +291,12 @@ class FollowerNode(Node):
         # The column a narrow passage blends towards lies along the leader's track (formation_frame).
         column = self._trail.track_column(self._spacing, n)
         sight = self._recent_points(state.poses[index], now_stamp=stamp)
+        recovering = self._stuck.update(now, float(self._cmd[0]))  # the last command sent (guard included)
+        self._counters['recovery_ticks'] += int(recovering)
         v, w, clamped, self._u, self._blend = follower_step(
             index, state.poses, self._velocities, self._frame_omega, self._shape, column, points,
             self._cmd, self._u, self._blend, self._dt, self._params, moving, self._frame, self._trail.track(),
-            np.concatenate([points, sight]), self._give_way_force(state.poses, index, now))
+            np.concatenate([points, sight]), self._give_way_force(state.poses, index, now), recovering)
         v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard)
         # Last line of defence: whatever the controller returned, never publish beyond the limits.
         v_safe = float(np.clip(v, -self._params.v_reverse_max, self._params.v_max))
@@ -345,6 +366,7 @@ class FollowerNode(Node):
             level, text = DiagnosticStatus.OK, 'driving'
         values = dict(self._counters)
         values.update({'robot_id': self._robot_id, 'stop_reason': self._stop_reason,
+                       'recoveries': self._stuck.recoveries,
                        'shape_blend': f'{self._blend:.2f}', 'v': f'{self._cmd[0]:.3f}',
                        'omega': f'{self._cmd[1]:.3f}'})
         self._diag_pub.publish(diagnostic_array(self, f'formation_control/follower/{self._robot_id}',

@@ -9,7 +9,9 @@ real bugs and propagate.
 """
 from __future__ import annotations
 
+import os
 import sys
+import time
 from typing import Callable
 
 import rclpy
@@ -17,6 +19,44 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 STARTUP_ERROR_EXIT_CODE = 2
+_imports_done_s = float('nan')  # set by run_node: the node module and its imports are loaded by then [s]
+
+
+def seconds_since_process_start() -> float:
+    """Return the wall time since this process started [s] (Linux /proc; NaN where unavailable).
+
+    Issue 8 asks a restarted node to be back within 2 s of its restart: this is the clock that
+    counts from the restart, the interpreter's start-up and imports included.
+    """
+    try:
+        with open('/proc/self/stat', encoding='ascii') as handle:
+            ticks = int(handle.read().rsplit(')', 1)[1].split()[19])
+        return time.clock_gettime(time.CLOCK_BOOTTIME) - ticks / os.sysconf('SC_CLK_TCK')
+    except (OSError, ValueError, IndexError, AttributeError):
+        return float('nan')
+
+
+class StartupTimeline:
+    """Seconds from the process start to a node's first events, logged once when the last one happens.
+
+    A restart's delay has parts (imports, node construction, discovery, the first clock tick, the first
+    input): the one line names which part took the time.
+    """
+
+    def __init__(self, node: Node, events: tuple[str, ...]) -> None:
+        self._node, self._events = node, events
+        self.marks: dict[str, float] = {'imports': _imports_done_s, 'node_built': seconds_since_process_start()}
+        self.logged = False
+
+    def mark(self, event: str) -> None:
+        """Note the first time event happens; log the timeline once every event has."""
+        if event in self.marks:
+            return
+        self.marks[event] = seconds_since_process_start()
+        if not self.logged and all(e in self.marks for e in self._events):
+            self.logged = True
+            parts = ', '.join(f'{k} {v:.2f} s' for k, v in self.marks.items())
+            self._node.get_logger().info(f'startup after process start: {parts}')
 
 
 class ConfigError(ValueError):
@@ -51,6 +91,8 @@ def _fail(name: str, message: str) -> None:
 
 def run_node(name: str, factory: Callable[[], Node], args: list[str] | None = None) -> None:
     """Spin the node built by factory until shutdown; a start-up error exits 2 with one line."""
+    global _imports_done_s
+    _imports_done_s = seconds_since_process_start()
     argv = sys.argv if args is None else args
     for flag, value in zip(argv[:-1], argv[1:]):
         if flag == '--params-file':

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from formation_control.core.formation_frame import RESET_JUMP, TrailFrame
-from formation_control.core.leader_strategy import leader_repulsion
+from formation_control.core.spring_damper import path_repulsion
 from formation_control.core.spring_damper import SpringDamperParams
 
 
@@ -59,13 +59,13 @@ def test_static_obstacles_never_push_the_leader_back_beyond_max_back():
     wall = np.stack([np.full(41, 0.7), np.linspace(-1.0, 1.0, 41)], axis=1)
     pose = np.array([0.0, 0.0, 0.0])
     path_dir = np.array([1.0, 0.0])
-    free = leader_repulsion(wall, pose, path_dir, params, max_back=10.0)
+    free = path_repulsion(wall, pose, path_dir, params, max_back=10.0)
     assert free[0] < -0.5  # unlimited: the full push back
-    limited = leader_repulsion(wall, pose, path_dir, params, max_back=0.4)
+    limited = path_repulsion(wall, pose, path_dir, params, max_back=0.4)
     assert limited[0] == pytest.approx(-0.4)
     assert limited[1] == pytest.approx(free[1])  # centring kept
     # People (moving points) keep their full push: the leader gives way to them.
-    people = leader_repulsion(wall, pose, path_dir, params, np.ones(41, dtype=bool), max_back=0.0)
+    people = path_repulsion(wall, pose, path_dir, params, np.ones(41, dtype=bool), max_back=0.0)
     assert people[0] < -0.5
 
 

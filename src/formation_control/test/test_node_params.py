@@ -75,3 +75,38 @@ def test_bad_parameter_exits_with_one_line(module, args, expect):
     assert result.returncode == 2
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and expect in lines[0], result.stderr
+
+
+class _Logger:
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def info(self, text: str) -> None:
+        self.lines.append(text)
+
+
+class _Node:
+    def __init__(self) -> None:
+        self.logger = _Logger()
+
+    def get_logger(self) -> _Logger:
+        return self.logger
+
+
+def test_startup_timeline_logs_once_when_every_event_happened():
+    """node_runtime.StartupTimeline: one line, after the last awaited event, times since the process start."""
+    from formation_control.node_runtime import StartupTimeline, seconds_since_process_start
+    before = seconds_since_process_start()
+    assert 0.0 < before < 1e6  # this pytest process started before this line
+    node = _Node()
+    timeline = StartupTimeline(node, ('first_tick', 'first_state'))
+    timeline.mark('first_tick')
+    timeline.mark('first_tick')
+    assert node.logger.lines == []
+    timeline.mark('first_state')
+    timeline.mark('other')
+    assert len(node.logger.lines) == 1
+    line = node.logger.lines[0]
+    assert 'node_built' in line and 'first_tick' in line and 'first_state' in line and 'other' not in line
+    marks = [timeline.marks[k] for k in ('node_built', 'first_tick', 'first_state')]
+    assert before <= marks[0] <= marks[1] <= marks[2] <= seconds_since_process_start()

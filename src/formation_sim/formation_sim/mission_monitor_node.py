@@ -56,6 +56,8 @@ MAX_COLLISION_EVENTS = 20     # collisions described in summary.json (the count 
 SHORTCUT_JUMP = 10            # a target waypoint this many waypoints past the previous one is a shortcut [1]
 LOCAL_PATH_HISTORY = 400      # local paths kept for the figure
 LAP_PATH_SPACING = 0.25       # point spacing of a lap-mode leg path [m] (the local planner decimates to 0.5 m)
+END_STATE_VALUES = ('shape_error', 'v', 'omega', 'guard_stop', 'give_way_ticks', 'recoveries', 'target_waypoint')  # kept too
+MAX_DIAGNOSTIC_NAMES = 64     # nodes whose last diagnostics message end_state keeps (the fuzzer invents names) [1]
 
 
 def lap_goals_array(values) -> np.ndarray:
@@ -164,6 +166,10 @@ class MissionMonitor(Node):
         self.scan_stamps: set[float] = set()
         self.state_stamps: set[float] = set()
         self.diag_dropped = 0
+        # Each node's latest diagnostics message, and the local planner's latest status: a mission that ends
+        # at its timeout says in summary.json where every robot stood and why (end_state).
+        self.last_diagnostics: dict[str, str] = {}
+        self.local_reason = ''
         self.sim_timing: dict = {}  # the sim's lockstep counters and achieved real-time factor (its /diagnostics)
         self.states_received = 0
         self.outcome: str | None = None
@@ -342,6 +348,7 @@ class MissionMonitor(Node):
                     self.shortcut_points.append(leader[:2].tolist())
             self.target_waypoint = target
         self.current_waypoint = target
+        self.local_reason = str(msg.reason)[:200]
 
     def on_global_path(self, msg: Path) -> None:
         """Keep the latest and every distinct global path (lap mode: answer another's path with the leg)."""
@@ -404,6 +411,9 @@ class MissionMonitor(Node):
         """Collect the leader's stage timings and message drops from other nodes' diagnostics."""
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
+            if len(self.last_diagnostics) < MAX_DIAGNOSTIC_NAMES or status.name in self.last_diagnostics:
+                extra = ''.join(f'; {k} {str(values[k])[:20]}' for k in END_STATE_VALUES if k in values)
+                self.last_diagnostics[str(status.name)[:80]] = str(status.message)[:200] + extra
             try:
                 if 'leader_cycle_ms' in values:
                     self.diag_cycle_ms.append(float(values['leader_cycle_ms']))
@@ -516,10 +526,22 @@ class MissionMonitor(Node):
             'max_waypoint_jump': self.max_waypoint_jump, 'shortcut_points': self.shortcut_points,
             'door_distance_m': self.door_distances(), 'global_plans': len(self.global_paths),
             'last_mission_state': self.mission_state, 'last_mission_reason': self.mission_reason,
+            'end_state': self.end_state(),
             'laps': {'enabled': self.laps, 'goals': self.lap_goals.tolist(), 'legs_completed': self.legs_completed,
                      'laps_completed': self.laps_completed(), 'leg_end_times_s': self.leg_times,
                      'current_goal': self.goal.tolist() if self.laps else None},
         }
+
+    def end_state(self) -> dict:
+        """Return where every robot stands (truth, map frame) and what each node said last."""
+        poses = {r: [round(float(v), 3) for v in pose] for r in self.robot_ids
+                 if (pose := self.latest_truth(r)) is not None}
+        leader = poses.get(self.robot_ids[0])
+        return {'true_poses': poses,
+                'leader_distance_to_goal_m': float(np.hypot(leader[0] - self.goal[0], leader[1] - self.goal[1]))
+                if leader else None,
+                'local_target_waypoint': self.current_waypoint, 'local_reason': self.local_reason,
+                'diagnostics': dict(sorted(self.last_diagnostics.items()))}
 
     def write_results(self) -> dict:
         """Write summary.json (and figures) and return the summary."""

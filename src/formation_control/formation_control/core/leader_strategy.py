@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation_control.core import se2
-from formation_control.core.spring_damper import (SpringDamperParams, cap_norm, force_to_unicycle,
-                                                  repulsion_force, saturate_command)
+from formation_control.core.spring_damper import (SpringDamperParams, force_to_unicycle, path_repulsion,
+                                                  saturate_command)
 
 
 @dataclass(frozen=True)
@@ -131,35 +131,8 @@ def leader_step(path: np.ndarray, pose: np.ndarray, shape_err: float, scan_point
     # the local path keeps off them and the guard stops in front of them. Allowing them 80 % of the
     # pursuit's pull (max_back) left the leader, slowed by a stretched formation, creeping at 0.02 m/s in
     # front of the door, its virtual velocity pointing anywhere (door_opens, formation_sim).
-    rep_world = leader_repulsion(scan_points, pose, path_dir, sd_params, moving)
+    rep_world = path_repulsion(scan_points, pose, path_dir, sd_params, moving)
     force = params.b_track * (u_target - u) + rep_world
     carrot_heading = float(np.arctan2(to_carrot[1], to_carrot[0]))
     v, omega, clamped, u = force_to_unicycle(force, pose, u, previous, dt, sd_params, rest_heading=carrot_heading)
     return v, omega, False, clamped, u
-
-
-def leader_repulsion(scan_points: np.ndarray, pose: np.ndarray, path_dir: np.ndarray,
-                     sd_params: SpringDamperParams, moving: np.ndarray | None = None,
-                     max_back: float = 0.0) -> np.ndarray:
-    """Return the leader's obstacle repulsion (2,) in the map: static obstacles push it back by max_back [N] at most.
-
-    Moving points (people) repel fully: the leader gives way to them like
-    the followers (paper 4.3). Static points centre it; their push against
-    the path direction path_dir (2,, unit, map) is limited to max_back (0,
-    as leader_step uses it: they never slow it). The local path already
-    keeps its inflation from the obstacles and the guard stops the leader
-    in front of what it would hit; a full static push made
-    the leader stand in front of the door it was meant to pass (door_opens:
-    the door jambs' repulsion, capped at 3 N, against a 0.2 N pull of the
-    slowed pursuit: the virtual velocity pointed behind the robot).
-    """
-    points = np.asarray(scan_points, dtype=float).reshape(-1, 2)
-    moving = np.zeros(points.shape[0], dtype=bool) if moving is None else np.asarray(moving, dtype=bool)
-    static = repulsion_force(points[~moving], sd_params)
-    people = repulsion_force(points[moving], sd_params, np.ones(int(np.sum(moving)), dtype=bool))
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    rot = np.array([[c, -s], [s, c]])
-    static, people = rot @ static, rot @ people
-    along = float(static @ path_dir)
-    excess = min(0.0, along + max(max_back, 0.0))  # the backward push beyond max_back
-    return cap_norm(static - excess * path_dir + people, sd_params.f_repulsion_max)

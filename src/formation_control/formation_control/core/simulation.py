@@ -17,6 +17,7 @@ from formation_control.core import se2
 from formation_control.core.formation_frame import TRACK_MARGIN, TrailFrame
 from formation_control.core.formation_model import unicycle_increment
 from formation_control.core.leader_strategy import LeaderParams, leader_step
+from formation_control.core.recovery import RecoveryParams, StuckMonitor
 from formation_control.core.safety import GuardParams, disc_outline, guard_command
 from formation_control.core.spring_damper import (Formation, SpringDamperParams, admissible_shape_error,
                                                   follower_step, moving_points,
@@ -64,14 +65,16 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
                        leader_params: LeaderParams = LeaderParams(),
                        guard: GuardParams = GuardParams(rear_visible=True),  # ideal full-circle scans
                        sensor_range: float = 4.0, moving_lag: int = 4, frame_chord: float = 1.0,
-                       teammates_in_guard: bool = True) -> SimulationResult:
+                       teammates_in_guard: bool = True,
+                       recovery: RecoveryParams = RecoveryParams()) -> SimulationResult:
     """Simulate the closed loop for ``duration`` [s]; path None keeps the leader still.
 
     Moving obstacle points are found by differencing each robot's scan with
     its scan ``moving_lag`` steps earlier (moving_points). The followers'
     slots are in the formation frame (TrailFrame, chord ``frame_chord``);
     with teammates_in_guard every robot's guard also sees its teammates'
-    footprint discs, as the nodes' guards do (from the formation state).
+    footprint discs, as the nodes' guards do (from the formation state). Each follower has the
+    follower node's stuck monitor (core.recovery).
     """
     poses = np.array(initial_poses, dtype=float)
     n = poses.shape[0]
@@ -87,6 +90,7 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
     history: list = []
     trail = TrailFrame(frame_chord, keep=(n - 1) * spacing + TRACK_MARGIN)
     frame = trail.update(poses[0])
+    stuck = [StuckMonitor(recovery) for _ in range(n)]
     for k in range(steps):
         t = k * dt
         pts = obstacles(t) if obstacles is not None else np.zeros((0, 2))
@@ -126,7 +130,8 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
             scan = scans[i]
             v, w, c, virtual[i], blends[i] = follower_step(i, poses, velocities, frame_omega, formation,
                                                            column, scan, cmds[i], virtual[i], blends[i],
-                                                           dt, params, moving[i], frame, trail.track())
+                                                           dt, params, moving[i], frame, trail.track(),
+                                                           recovering=stuck[i].update(t, cmds[i, 0]))
             clamped += c
             v, w, state, _ = guard_command(v, w, guard_points(i), guard)
             stops += int(state == 2)
@@ -144,7 +149,7 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
         out_rd.append(np.min(dd[np.triu_indices(n, 1)]) if n > 1 else np.inf)
     return SimulationResult(np.array(out_t), np.array(out_p), np.array(out_c), np.array(out_e),
                             np.array(out_cl), np.array(out_rd), reached, clamped, stops,
-                            {'blend': np.array(out_b)})
+                            {'blend': np.array(out_b), 'recoveries': [m.recoveries for m in stuck]})
 
 
 def settling_time(t: np.ndarray, error: np.ndarray, initial_error: float, fraction: float = 0.05) -> float:

@@ -45,6 +45,7 @@ from formation_control.core import se2
 EPS_DISTANCE = 1e-6  # below this a link or clearance is treated as zero [m]
 PATH_RAMP = 0.15     # lateral band over which an obstacle point's weight goes from in-path to side [m]
 SIGHT_RADIUS_FRACTION = 0.75  # a wall nearer the line to the shape slot than this x radius blocks it [1]
+RECOVERY_MIN_DISTANCE = 0.5  # a recovering follower nearer its target than this keeps the full repulsion [m]
 
 
 @dataclass(frozen=True)
@@ -249,6 +250,31 @@ def repulsion_force(points: np.ndarray, params: SpringDamperParams,
     return cap_norm(force, params.f_repulsion_max)
 
 
+def path_repulsion(scan_points: np.ndarray, pose: np.ndarray, path_dir: np.ndarray,
+                   params: SpringDamperParams, moving: np.ndarray | None = None,
+                   max_back: float = 0.0) -> np.ndarray:
+    """Return the obstacle repulsion (2,) [N] in the map of a robot driving along a passable way: static
+    obstacles push it back along path_dir (2,, unit, map) by max_back [N] at most.
+
+    Moving points (people) repel fully (paper 4.3: give way to them). Static points centre the robot on
+    its way; their push against path_dir beyond max_back is removed. The way is passable (the leader's
+    local path, or the leader's own track for a follower that drives at it), the guard stops the robot
+    in front of what it would hit, and a full static push left robots standing in front of a door
+    they were meant to pass: the two jambs' repulsion (capped at 3 N) against a pull of 0.2-0.8 N
+    (door_opens: the leader, session 4; a follower in the door, its target the track beyond it).
+    """
+    points = np.asarray(scan_points, dtype=float).reshape(-1, 2)
+    moving = np.zeros(points.shape[0], dtype=bool) if moving is None else np.asarray(moving, dtype=bool)
+    static = repulsion_force(points[~moving], params)
+    people = repulsion_force(points[moving], params, np.ones(int(np.sum(moving)), dtype=bool))
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    rot = np.array([[c, -s], [s, c]])
+    static, people = rot @ static, rot @ people
+    along = float(static @ path_dir)
+    excess = min(0.0, along + max(max_back, 0.0))  # the backward push beyond max_back
+    return cap_norm(static - excess * path_dir + people, params.f_repulsion_max)
+
+
 def moving_points(points: np.ndarray, previous_points: np.ndarray, increment: np.ndarray, dt: float,
                   params: SpringDamperParams) -> np.ndarray:
     """Return a mask (k,) of scan points (k,2) that moved faster than moving_speed since the previous scan.
@@ -442,13 +468,16 @@ class Formation:
 
 def follower_force(index: int, poses: np.ndarray, velocities: np.ndarray, leader_omega: float,
                    formation: Formation, scan_points: np.ndarray, params: SpringDamperParams,
-                   moving: np.ndarray | None = None, frame: np.ndarray | None = None) -> np.ndarray:
+                   moving: np.ndarray | None = None, frame: np.ndarray | None = None,
+                   way: np.ndarray | None = None) -> np.ndarray:
     """Return the total virtual force (2,) in the map on follower ``index`` (Algorithm 2's strategy).
 
     poses (n,3) and velocities (n,2) of all robots in the map, row 0 the
     leader; scan_points (k,2) in the follower's own frame. frame (3,): the
     formation frame the slots and rest bearings are in (formation_frame;
-    None: the leader's pose), leader_omega its turn rate [rad/s].
+    None: the leader's pose), leader_omega its turn rate [rad/s]. way (2,, unit, map): the
+    direction to the follower's target while it recovers (follower_step): static obstacles then
+    only centre it on the way there (path_repulsion), as they do the leader.
     """
     positions = poses[:, :2]
     leader = poses[0] if frame is None else np.asarray(frame, dtype=float)
@@ -461,9 +490,12 @@ def follower_force(index: int, poses: np.ndarray, velocities: np.ndarray, leader
     # Springs are capped (bounded pull however stretched); dampers apart, so the cap never removes damping.
     elastic = cap_norm(springs + pull, params.f_slot_max)
     damping = cap_norm(dampers + params.b_slot * (slot_vels[index] - velocities[index]), params.f_slot_max)
-    rep_local = repulsion_force(scan_points, params, moving)
-    c, s = np.cos(poses[index, 2]), np.sin(poses[index, 2])
-    rep_world = np.array([c * rep_local[0] - s * rep_local[1], s * rep_local[0] + c * rep_local[1]])
+    if way is not None:
+        rep_world = path_repulsion(scan_points, poses[index], way, params, moving)
+    else:
+        rep_local = repulsion_force(scan_points, params, moving)
+        c, s = np.cos(poses[index, 2]), np.sin(poses[index, 2])
+        rep_world = np.array([c * rep_local[0] - s * rep_local[1], s * rep_local[0] + c * rep_local[1]])
     elastic = slide_along(elastic, rep_world, params.f_slot_max)
     robots = robot_repulsion(positions, leader[2], params)[index]
     return elastic + damping + rep_world + robots
@@ -613,7 +645,8 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
                   params: SpringDamperParams, moving: np.ndarray | None = None,
                   frame: np.ndarray | None = None, track: tuple[np.ndarray, np.ndarray] | None = None,
                   sight_points: np.ndarray | None = None,
-                  extra_force: np.ndarray | None = None) -> tuple[float, float, bool, np.ndarray, float]:
+                  extra_force: np.ndarray | None = None,
+                  recovering: bool = False) -> tuple[float, float, bool, np.ndarray, float]:
     """Return (v, omega, clamped, u, blend): one follower's decision (paper Algorithm 2, decideFollowerStrategy).
 
     poses (n,3), velocities (n,2) in the map (row 0 leader); scan_points
@@ -627,8 +660,9 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
     (track_target). sight_points (k,2, follower frame): what the sight tests see, e.g. the
     last seconds of scans carried into the current pose (a SICK sees only its front half, and a
     wall beside or behind the follower must still block the line to a slot); None: scan_points.
-    extra_force (2,), map frame [N]: added to the spring-damper force (core.give_way). The guard is
-    applied by the caller.
+    extra_force (2,), map frame [N]: added to the spring-damper force (core.give_way). recovering:
+    the follower is stuck (core.recovery.StuckMonitor): static obstacles do not push it back along
+    the way to its target. The guard is applied by the caller.
     """
     frame = np.asarray(poses[0] if frame is None else frame, dtype=float)
     scan_points = np.asarray(scan_points, dtype=float).reshape(-1, 2)
@@ -666,11 +700,18 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
             offsets = shape.offsets.copy()
             offsets[index] = track_target(poses[index], frame, offsets[index], track, seen, radius)
             shape = Formation(offsets, shape.links, shape.d0, shape.theta0)
+    way = None
+    if recovering:
+        # Stuck (core.recovery): static obstacles only centre the follower on the straight way to its
+        # target (the slot, or the point of the leader's track it drives at), as they do the leader.
+        to_target = se2.compose(frame, np.array([*shape.offsets[index], 0.0]))[:2] - poses[index, :2]
+        distance = float(np.hypot(to_target[0], to_target[1]))
+        way = to_target / distance if distance > RECOVERY_MIN_DISTANCE else None
     # The springs and dampers act on the virtual mass: its own velocity is u, not the measured one,
     # so the dampers damp u directly (no wind-up of a lateral u the unicycle cannot realise at once).
     velocities = np.array(velocities, dtype=float)
     velocities[index] = virtual_velocity
-    force = follower_force(index, poses, velocities, leader_omega, shape, scan_points, params, moving, frame)
+    force = follower_force(index, poses, velocities, leader_omega, shape, scan_points, params, moving, frame, way)
     if extra_force is not None and np.all(np.isfinite(extra_force)):
         force = force + np.asarray(extra_force, dtype=float)
     v, omega, clamped, u = force_to_unicycle(force, poses[index], virtual_velocity, previous, dt, params,
