@@ -6,7 +6,8 @@
   * shared memory between processes, plus UDPv4 restricted to 127.0.0.1;
   * discovery by unicast initial peers on 127.0.0.1; maxInitialPeersRange
     sized for every node of a 5-robot mission plus CLI tools and test probes
-    (the default 4 leaves later participants undiscovered).
+    (the default 4 leaves later participants undiscovered);
+  * 4 MiB UDP receive buffers (discovery bursts overflowed the default).
   For a real multi-machine deployment, unset FASTRTPS_DEFAULT_PROFILES_FILE
   and FASTDDS_DEFAULT_PROFILES_FILE (or point them at a profile listing the
   robots' addresses): see README "DDS on loopback".
@@ -25,6 +26,12 @@
           <address>127.0.0.1</address>
         </interfaceWhiteList>
         <maxInitialPeersRange>64</maxInitialPeersRange>
+        <!-- 4 MiB (net.core.rmem_max here; the kernel caps a larger request) instead of the OS
+             default 208 KiB: every participant's start floods the others with discovery, and in
+             tests/test_faults.py's three short tests the kernel dropped 940-1 084 loopback
+             datagrams per run for full receive buffers (/proc/net/snmp Udp RcvbufErrors, 3 runs
+             each side by side, session 10); with 4 MiB: 0, 0, 0. -->
+        <receiveBufferSize>4194304</receiveBufferSize>
       </transport_descriptor>
     </transport_descriptors>
 
