@@ -353,17 +353,26 @@ def test_mission_monitor_skips_malformed_diagnostics():
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from formation_sim.mission_monitor_node import MissionMonitor
     monitor = types.SimpleNamespace(diag_cycle_ms=[], stage_ms=collections.defaultdict(list),
-                                    local_cycle={'median': None, 'p99': None}, diag_dropped=0, sim_timing={})
+                                    local_cycle={'median': None, 'p99': None}, diag_dropped=0, sim_timing={},
+                                    last_diagnostics={})
 
-    def status(name, **values):
-        return DiagnosticStatus(name=name, values=[KeyValue(key=k, value=v) for k, v in values.items()])
+    def status(name, message='', **values):
+        return DiagnosticStatus(name=name, message=message,
+                                values=[KeyValue(key=k, value=v) for k, v in values.items()])
     msg = DiagnosticArray(status=[status('sim', lockstep_waits='3'),                     # lockstep_timeouts missing
                                   status('formation_planning/local_planner', cycle_ms_median='5.0'),  # no p99
                                   status('relay', messages_dropped='many'),
-                                  status('relay2', messages_dropped='7')])
+                                  status('relay2', messages_dropped='7'),
+                                  status('formation_control/leader', 'stopped: stretched', shape_error='3.2')])
     MissionMonitor.on_diagnostics(monitor, msg)
     assert monitor.sim_timing == {} and monitor.local_cycle['p99'] is None
     assert monitor.diag_dropped == 7
+    # end_state keeps every node's last message (malformed ones too) with the values that say why it stood
+    assert monitor.last_diagnostics['formation_control/leader'] == 'stopped: stretched; shape_error 3.2'
+    assert len(monitor.last_diagnostics) == 5
+    many = DiagnosticArray(status=[status(f'fuzzed{i}') for i in range(200)])
+    MissionMonitor.on_diagnostics(monitor, many)
+    assert len(monitor.last_diagnostics) == 64  # MAX_DIAGNOSTIC_NAMES: invented names cannot grow it
 
 
 def test_mission_monitor_describes_what_a_collision_was_with():
