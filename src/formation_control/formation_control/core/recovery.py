@@ -3,8 +3,10 @@
 A potential field has local minima. In door_opens a follower in the doorway, its target the leader's
 track round the jamb into the north corridor, was held by the jamb corner's repulsion (0.6-1.4 N,
 pointing back into the door) against a pull capped at 0.8 N: it turned on the spot (v 0, omega
-+-0.3 rad/s) for 15 s to for ever, and the leader, slowed by the stretched formation, crawled or
-stood before the goal (sessions 8-10). The idealised closed-loop simulation never showed it.
++-0.3 rad/s) for 15 s in a recorded run of session 10, and the leader, slowed by the stretched
+formation, crawled towards the goal. Runs that timed out with the leader standing about 2 m before
+the goal (sessions 8-10, CI; not recorded) fit the same stand. The idealised closed-loop simulation
+never showed it.
 
 The monitor calls a follower stuck when its commanded speed has stayed below ``speed`` for
 ``wait`` seconds; it then recovers for ``hold`` seconds: static obstacles only centre it on the
