@@ -75,29 +75,3 @@ def test_a_recorded_door_jamb_deadlock_is_left_only_when_recovering():
     free_speeds, free_u = results[True]
     assert free_speeds[-1] > 0.3, free_speeds
     assert free_u[1] > 0.5 and free_u[1] > 3 * abs(free_u[0]), free_u   # north, out of the door
-
-
-def test_recovery_keeps_the_full_repulsion_with_a_teammate_within_reach():
-    """With a teammate nearer than 2 robot_radius + robot_influence (1.6 m) the recovering decision equals
-    the plain one: its scan returns may be undropped (lossy relay, session 10: two followers touched at
-    the mission's start)."""
-    d = np.load(FIXTURE)
-    base = Formation.regular(3, 1.5)
-    params = _node_params()
-    poses = d['poses'].copy()
-    poses[1, :2] = poses[2, :2] + [0.9, -0.9]  # robot1 1.27 m from robot2, behind it in the south corridor
-    outputs = []
-    for recovering in (False, True):
-        v, w, _, u, blend = follower_step(
-            int(d['index']), poses, d['velocities'], float(d['leader_omega']), base, d['column'],
-            d['scan_points'], d['previous'], d['virtual_velocity'], float(d['previous_blend']), float(d['dt']),
-            params, d['moving'], d['frame'], (d['track_points'], d['track_arc']), d['sight_points'],
-            d['extra_force'], recovering)
-        outputs.append(np.array([v, w, *u, blend]))
-    assert np.array_equal(outputs[0], outputs[1])
-    poses[1, :2] = poses[2, :2] + [1.3, -1.3]  # 1.84 m: out of reach, recovery acts again
-    far = [follower_step(int(d['index']), poses, d['velocities'], float(d['leader_omega']), base, d['column'],
-                         d['scan_points'], d['previous'], d['virtual_velocity'], float(d['previous_blend']),
-                         float(d['dt']), params, d['moving'], d['frame'], (d['track_points'], d['track_arc']),
-                         d['sight_points'], d['extra_force'], recovering)[3] for recovering in (False, True)]
-    assert not np.allclose(far[0], far[1])

@@ -662,8 +662,7 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
     wall beside or behind the follower must still block the line to a slot); None: scan_points.
     extra_force (2,), map frame [N]: added to the spring-damper force (core.give_way). recovering:
     the follower is stuck (core.recovery.StuckMonitor): static obstacles do not push it back along
-    the way to its target, unless a teammate is within 2 robot_radius + robot_influence (where the
-    teammate repulsion acts). The guard is applied by the caller.
+    the way to its target. The guard is applied by the caller.
     """
     frame = np.asarray(poses[0] if frame is None else frame, dtype=float)
     scan_points = np.asarray(scan_points, dtype=float).reshape(-1, 2)
@@ -702,14 +701,9 @@ def follower_step(index: int, poses: np.ndarray, velocities: np.ndarray, leader_
             offsets[index] = track_target(poses[index], frame, offsets[index], track, seen, radius)
             shape = Formation(offsets, shape.links, shape.d0, shape.theta0)
     way = None
-    mates = np.delete(poses[:, :2], index, axis=0) - poses[index, :2]
-    alone = not mates.size or float(np.min(np.hypot(mates[:, 0], mates[:, 1]))) > \
-        2.0 * params.robot_radius + params.robot_influence
-    if recovering and alone:
+    if recovering:
         # Stuck (core.recovery): static obstacles only centre the follower on the straight way to its
         # target (the slot, or the point of the leader's track it drives at), as they do the leader.
-        # Not with a teammate within reach of the teammate repulsion: its returns may still be in the
-        # scan (dropped by its estimated position, off when states come late), and they must push.
         to_target = se2.compose(frame, np.array([*shape.offsets[index], 0.0]))[:2] - poses[index, :2]
         distance = float(np.hypot(to_target[0], to_target[1]))
         way = to_target / distance if distance > RECOVERY_MIN_DISTANCE else None
