@@ -411,9 +411,10 @@ class MissionMonitor(Node):
         """Collect the leader's stage timings and message drops from other nodes' diagnostics."""
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
-            if len(self.last_diagnostics) < MAX_DIAGNOSTIC_NAMES or status.name in self.last_diagnostics:
+            name = str(status.name)[:80]
+            if len(self.last_diagnostics) < MAX_DIAGNOSTIC_NAMES or name in self.last_diagnostics:
                 extra = ''.join(f'; {k} {str(values[k])[:20]}' for k in END_STATE_VALUES if k in values)
-                self.last_diagnostics[str(status.name)[:80]] = str(status.message)[:200] + extra
+                self.last_diagnostics[name] = str(status.message)[:200] + extra
             try:
                 if 'leader_cycle_ms' in values:
                     self.diag_cycle_ms.append(float(values['leader_cycle_ms']))

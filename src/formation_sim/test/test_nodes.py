@@ -373,6 +373,12 @@ def test_mission_monitor_skips_malformed_diagnostics():
     many = DiagnosticArray(status=[status(f'fuzzed{i}') for i in range(200)])
     MissionMonitor.on_diagnostics(monitor, many)
     assert len(monitor.last_diagnostics) == 64  # MAX_DIAGNOSTIC_NAMES: invented names cannot grow it
+    # a name kept truncated (80 characters) is still updated once the cap is reached
+    long_name = 'formation_control/follower/' + 'x' * 100
+    monitor.last_diagnostics.pop('fuzzed0')
+    MissionMonitor.on_diagnostics(monitor, DiagnosticArray(status=[status(long_name, 'driving')]))
+    MissionMonitor.on_diagnostics(monitor, DiagnosticArray(status=[status(long_name, 'stopped')]))
+    assert monitor.last_diagnostics[long_name[:80]] == 'stopped' and len(monitor.last_diagnostics) == 64
 
 
 def test_mission_monitor_describes_what_a_collision_was_with():
