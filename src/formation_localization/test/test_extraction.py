@@ -295,3 +295,19 @@ def test_validate_scan_accepts_lms200_and_urg04lx():
 def test_invalid_params_are_named(kwargs, word):
     with pytest.raises(ValueError, match=word):
         ExtractionParams(**kwargs).validate()
+
+
+def test_split_test_chi2_is_fit_lines_chi2():
+    """split_segments' light straight-line test gives fit_lines' chi2 and point counts, bit for bit."""
+    from formation_localization.core.extraction import fit_lines, straight_line_chi2
+    rng = np.random.default_rng(5)
+    points = rng.normal(size=(60, 2)) * [3.0, 0.05] + [2.0, 1.0]
+    u = points / np.linalg.norm(points, axis=1, keepdims=True)
+    sigma = rng.uniform(0.004, 0.02, 60)
+    lengths = np.array([5, 17, 3, 35])
+    offsets = np.cumsum(lengths) - lengths
+    pts = rng.permutation(60)
+    seg = np.repeat(np.arange(4), lengths)
+    fits = fit_lines(points, u, sigma, np.full(60, 0.05), pts, seg, offsets, 0.0, 0.01)
+    chi2, n = straight_line_chi2(points, u, sigma, pts, seg, offsets, 0.01)
+    assert np.array_equal(chi2, fits.chi2) and np.array_equal(n, lengths)

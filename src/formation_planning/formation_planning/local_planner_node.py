@@ -247,7 +247,7 @@ class LocalPlannerNode(Node):
         if not result.dead_end:
             self.dead_end_run = 0
         if result.ok:
-            self.path_pub.publish(path_msg(result.path_map, Header(frame_id='map', stamp=now)))
+            self.path_pub.publish(path_msg(result.polyline(), Header(frame_id='map', stamp=now)))
             self.publish_status(MissionStatus.EXECUTING, result.reason or 'local path', result.target)
         elif result.dead_end:
             self.stats['dead_ends'] += 1

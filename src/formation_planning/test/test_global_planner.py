@@ -5,7 +5,7 @@ from scipy import ndimage
 
 from formation_planning.core.global_planner import (EIGHT, bottleneck_level, escape_start, inflate, plan_fixed,
                                                     plan_min_risk, plan_on_map, plan_stepwise, shortest_path)
-from formation_planning.core.grid import SQRT2, GridSpec, path_cost
+from formation_planning.core.grid import SQRT2, GridGraph, GridSpec, path_corners, path_cost
 
 
 def bellman_ford(free, start):
@@ -185,3 +185,51 @@ def test_the_start_never_escapes_through_a_thin_wall():
     assert escape_start(risk, inflated, 0.5, (10, 10), 0.95, 0.1) == (10, 3)
     inflated[10, 10] = 0.0                                   # an admissible start stays
     assert escape_start(risk, inflated, 0.5, (10, 10), 0.95, 0.1) == (10, 10)
+
+
+@pytest.mark.parametrize('geometric', [False, True])
+def test_graph_edges_weigh_step_times_cost_of_the_cell_entered(geometric):
+    """Every edge of every cell, checked one by one against eq. 15 (inf into blocked cells)."""
+    rng = np.random.default_rng(4)
+    h, w = 7, 9
+    cost = 1.0 / (1.0 - rng.uniform(0.0, 0.9, (h, w)))
+    cost[rng.random((h, w)) < 0.2] = np.inf
+    g = GridGraph(h, w)
+    m = g.weighted(cost, geometric=geometric)
+    checked = 0
+    for r in range(h):
+        for c in range(w):
+            u = int(g.node(r, c))
+            row = m.getrow(u)
+            edges = dict(zip(row.indices.tolist(), row.data.tolist()))
+            assert len(edges) == 8
+            for dr in (-1, 0, 1):
+                for dc in (-1, 0, 1):
+                    if not (dr or dc):
+                        continue
+                    rr, cc = r + dr, c + dc
+                    entered = cost[rr, cc] if 0 <= rr < h and 0 <= cc < w else np.inf
+                    step = SQRT2 if dr and dc else 1.0
+                    want = step * 0.5 * (cost[r, c] + entered) if geometric else step * entered
+                    assert edges[int(g.node(rr, cc))] == pytest.approx(want, rel=1e-15) or \
+                        (np.isinf(want) and np.isinf(edges[int(g.node(rr, cc))]))
+                    checked += 1
+    assert checked == 8 * h * w
+    # A second cost field through the same graph: a new matrix, the first one unchanged.
+    first = m.data.copy()
+    g.weighted(np.ones((h, w)), geometric=geometric)
+    assert np.array_equal(m.data, first)
+
+
+def test_path_corners_keep_the_polyline():
+    cells = np.array([(0, 0), (0, 1), (0, 2), (1, 3), (2, 4), (3, 4), (4, 4), (4, 3)])
+    assert path_corners(cells).tolist() == [0, 2, 4, 6, 7]
+    assert path_corners(cells[:2]).tolist() == [0, 1] and path_corners(cells[:1]).tolist() == [0]
+    rng = np.random.default_rng(0)
+    walk = np.cumsum(np.vstack([[0, 0], rng.integers(-1, 2, (200, 2))]), axis=0)
+    walk = walk[np.r_[True, np.any(np.diff(walk, axis=0) != 0, axis=1)]]  # 8-connected steps, no repeats
+    keep = path_corners(walk)
+    assert keep[0] == 0 and keep[-1] == len(walk) - 1
+    for a, b in zip(keep[:-1], keep[1:]):  # every dropped cell lies on the straight run between two kept
+        run = walk[a:b + 1]
+        assert np.all(np.diff(run, axis=0) == run[1] - run[0])

@@ -72,6 +72,21 @@ def test_seen_wall_forces_detour_fig4():
     assert not np.any(on_seen_wall)
 
 
+def test_published_polyline_is_the_path_with_its_straight_runs_merged():
+    lp = planner()
+    feats = walls([(-5.0, 1.525, 2.6, 1.525)])
+    out = lp.update(np.zeros(3), feats, np.array([[0.0, 0.0, 0.0], [0.0, 0.0, np.pi]]), np.zeros((6, 6)))
+    poly, dense = out.polyline(), out.path_map
+    assert out.ok and 2 <= len(poly) < len(dense) / 3  # a detour round the wall's end: a few corners
+    assert np.array_equal(poly[0], dense[0]) and np.array_equal(poly[-1], dense[-1])
+    # Every path cell lies on the polyline (distance to its nearest segment ~ 0).
+    a, b = poly[:-1], poly[1:]
+    ab = b - a
+    t = np.clip(np.einsum('pkj,kj->pk', dense[:, None, :] - a[None], ab) / np.einsum('kj,kj->k', ab, ab), 0, 1)
+    gap = np.min(np.hypot(*(a[None] + t[..., None] * ab[None] - dense[:, None, :]).transpose(2, 0, 1)), axis=1)
+    assert gap.max() < 1e-9
+
+
 def test_enclosed_leader_is_dead_end():
     lp = planner()
     e = 0.225  # box around the leader; the next waypoint (0.5, 0) is outside

@@ -93,3 +93,23 @@ def test_empty_map_is_rejected():
 
 def test_occupancy_values():
     assert occupancy_values(np.array([0.0, 0.004, 0.5, 1.0, np.nan])).tolist() == [0, 0, 50, 100, -1]
+
+
+@pytest.mark.parametrize('samples, chunk_cells', [(7, None), (37, 5 * 24), (70_000, None)])
+def test_count_cells_counts_each_sample_once_per_cell(samples, chunk_cells, monkeypatch):
+    """Against a set-per-sample reference; chunked dedup; a sample count beyond uint16 (70 000)."""
+    from formation_planning.core import rasterise
+    if chunk_cells is not None:
+        monkeypatch.setattr(rasterise, 'DENSE_DEDUP_CELLS', chunk_cells)  # 5 samples per chunk
+    grid = GridSpec(0.0, 0.0, 1.0, 6, 4)
+    rng = np.random.default_rng(samples)
+    points = rng.uniform(-1.0, 7.0, (samples, 9, 2))  # some outside the grid, repeats within a sample
+    points[:, 0] = (2.5, 1.5)  # every sample hits cell (1, 2)
+    counts = rasterise.count_cells(points, grid)
+    row, col, inside = grid.cell_of(points)
+    ref = np.zeros(grid.cells, dtype=np.int64)
+    for s in range(samples if samples < 100 else 0):
+        ref[np.unique((row[s] * grid.width + col[s])[inside[s]])] += 1
+    assert counts[1 * grid.width + 2] == samples
+    if samples < 100:
+        assert np.array_equal(counts, ref)

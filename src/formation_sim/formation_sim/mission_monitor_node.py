@@ -160,6 +160,9 @@ class MissionMonitor(Node):
         self.risk_grid: tuple[np.ndarray, tuple[float, float, float]] | None = None
         self.scan_wall: dict[float, float] = {}
         self.cycle_ms: list[float] = []
+        self.state_wall: dict[float, float] = {}  # scan stamp -> when md_ekf published its state [s]
+        self.scan_to_state_ms: list[float] = []  # extraction, gather, MD-EKF, fusion, DDS
+        self.state_to_map_ms: list[float] = []  # local planner (waits for the fused features), DDS
         self.diag_cycle_ms: list[float] = []
         self.stage_ms: dict[str, list[float]] = collections.defaultdict(list)
         self.local_cycle = {'median': None, 'p99': None}
@@ -254,11 +257,27 @@ class MissionMonitor(Node):
 
     def on_local_grid(self, msg: OccupancyGrid, info: dict) -> None:
         """End of the leader cycle: the local risk map of a scan stamp was planned on (scan → plan latency)."""
-        start = self.scan_wall.get(round(_stamp_s(msg.header.stamp), 3))
+        key = round(_stamp_s(msg.header.stamp), 3)
+        start, end = self.scan_wall.get(key), publish_time(info)
         if start is not None:
-            self.cycle_ms.append(1e3 * (publish_time(info) - start))
+            self.cycle_ms.append(1e3 * (end - start))
+        state = self.state_wall.pop(key, None)
+        if state is not None:
+            self.state_to_map_ms.append(1e3 * (end - state))
 
-    def on_state(self, msg: FormationState) -> None:
+    def note_state_time(self, stamp: float, info: dict) -> None:
+        """Split the leader cycle at md_ekf's state of a scan stamp (first half: scan -> state)."""
+        start = self.scan_wall.get(stamp)
+        if start is None:
+            return
+        published = publish_time(info)
+        self.scan_to_state_ms.append(1e3 * (published - start))
+        self.state_wall[stamp] = published
+        if len(self.state_wall) > 100:
+            for key in sorted(self.state_wall)[:50]:
+                del self.state_wall[key]
+
+    def on_state(self, msg: FormationState, info: dict) -> None:
         """Queue a state for scoring once ground truth covers its stamp."""
         n = 3 * len(self.robot_ids)
         if list(msg.robot_ids) != self.robot_ids or len(msg.state) != n or len(msg.covariance) != n * n \
@@ -266,7 +285,9 @@ class MissionMonitor(Node):
             return  # not this formation's state, or malformed (scored states come from md_ekf)
         self.states_received += 1
         self.filter_name = msg.filter
-        self.state_stamps.add(round(_stamp_s(msg.header.stamp), 3))
+        stamp = round(_stamp_s(msg.header.stamp), 3)
+        self.state_stamps.add(stamp)
+        self.note_state_time(stamp, info)
         self.pending.append(msg)
         self.score_pending()
 
@@ -512,6 +533,11 @@ class MissionMonitor(Node):
                                 'what': 'wall time from the sim publishing the leader scan to the local planner '
                                         'publishing the local risk map of that scan stamp (DDS source timestamps: '
                                         'extraction, gather, MD-EKF, fusion, local map, plan, DDS)'},
+            'leader_cycle_split_ms': {
+                name: {'median': float(np.median(v)) if v else None,
+                       'p99': float(np.percentile(v, 99)) if v else None, 'samples': len(v)}
+                for name, v in (('scan_to_state', self.scan_to_state_ms),
+                                ('state_to_local_map', self.state_to_map_ms))},
             'md_ekf_stage_ms': stage, 'local_planner_cycle_ms': self.local_cycle,
             # compute only (no extraction, no DDS): md_ekf's whole update plus the local planner's cycle
             'leader_compute_ms': {

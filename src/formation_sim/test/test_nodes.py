@@ -346,6 +346,25 @@ def test_leader_cycle_ends_are_the_publishers_source_timestamps():
     assert before <= publish_time(None) <= time.time()
 
 
+def test_leader_cycle_is_split_at_the_state_of_the_same_scan():
+    """scan -> md_ekf state and state -> local map add up to the whole cycle; unmatched stamps are skipped."""
+    import types
+    from formation_sim.mission_monitor_node import MissionMonitor
+    monitor = types.SimpleNamespace(scan_wall={1.0: 100.0, 1.25: 100.25}, state_wall={}, cycle_ms=[],
+                                    scan_to_state_ms=[], state_to_map_ms=[])
+    header = types.SimpleNamespace(stamp=types.SimpleNamespace(sec=1, nanosec=0))
+
+    def src(t):
+        return {'source_timestamp': int(round(t * 1e9))}
+    MissionMonitor.note_state_time(monitor, 1.0, src(100.030))
+    MissionMonitor.note_state_time(monitor, 7.0, src(100.040))  # no scan of that stamp: not counted
+    MissionMonitor.on_local_grid(monitor, types.SimpleNamespace(header=header), src(100.055))
+    assert monitor.scan_to_state_ms == pytest.approx([30.0], abs=1e-3)
+    assert monitor.state_to_map_ms == pytest.approx([25.0], abs=1e-3)
+    assert monitor.cycle_ms == pytest.approx([55.0], abs=1e-3)
+    assert monitor.state_wall == {}  # the matched state is used once
+
+
 def test_mission_monitor_skips_malformed_diagnostics():
     """A status with missing or non-numeric values is skipped; the others still count."""
     import collections

@@ -190,8 +190,9 @@ def _best_two_line_split(points: np.ndarray, pts: np.ndarray, seg: np.ndarray, o
     m = np.zeros(offsets.size, dtype=int)
     m[first_seg] = local[np.flatnonzero(at_best)[first_pos]]
     # A segment too short for two pieces of two points: split in the middle (pieces get dropped).
-    m[selected & ~np.isin(np.arange(offsets.size), first_seg)] = lengths[selected & ~np.isin(
-        np.arange(offsets.size), first_seg)] // 2
+    no_split = selected.copy()
+    no_split[first_seg] = False
+    m[no_split] = lengths[no_split] // 2
     return m[selected]
 
 
@@ -224,8 +225,8 @@ def split_segments(points: np.ndarray, u: np.ndarray, sigma: np.ndarray, thresho
                         np.linalg.norm(rel, axis=1))
         ratio = dist / threshold[pts]
         seg_max = np.maximum.reduceat(ratio, offsets)
-        fits = fit_lines(points, u, sigma, threshold, pts, seg, offsets, 0.0, params.residual_floor)
-        split = (seg_max > 1.0) | ~fits.fits_well(z)
+        chi2, n_points = straight_line_chi2(points, u, sigma, pts, seg, offsets, params.residual_floor)
+        split = (seg_max > 1.0) | ~chi2_fits(chi2, n_points, z)
         done_start.append(start[~split])
         done_stop.append(stop[~split])
         if not split.any():
@@ -267,9 +268,54 @@ class LineFits:
 
     def fits_well(self, z: float) -> np.ndarray:
         """Return (k,) True where chi2 is below its quantile for normal quantile z (Wilson-Hilferty)."""
-        dof = np.maximum(self.n_points - 2, 1).astype(float)
-        limit = dof * (1.0 - 2.0 / (9.0 * dof) + z * np.sqrt(2.0 / (9.0 * dof))) ** 3
-        return self.chi2 <= limit
+        return chi2_fits(self.chi2, self.n_points, z)
+
+
+def chi2_fits(chi2: np.ndarray, n_points: np.ndarray, z: float) -> np.ndarray:
+    """Return (k,) True where chi2 of n_points residuals (dof n - 2) is below its normal-quantile-z bound."""
+    dof = np.maximum(n_points - 2, 1).astype(float)
+    limit = dof * (1.0 - 2.0 / (9.0 * dof) + z * np.sqrt(2.0 / (9.0 * dof))) ** 3
+    return chi2 <= limit
+
+
+def _normal_form(p: np.ndarray, seg: np.ndarray, offsets: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Return (n points, rho >= 0, alpha in (-pi, pi], unit normal (k, 2)) of each group's TLS line."""
+    n = np.diff(np.append(offsets, p.shape[0]))
+    mean = np.add.reduceat(p, offsets, axis=0) / n[:, None]
+    d = p - mean[seg]
+    sxx = np.add.reduceat(d[:, 0] ** 2, offsets)
+    syy = np.add.reduceat(d[:, 1] ** 2, offsets)
+    sxy = np.add.reduceat(d[:, 0] * d[:, 1], offsets)
+    alpha = 0.5 * np.arctan2(-2.0 * sxy, syy - sxx)
+    rho = mean[:, 0] * np.cos(alpha) + mean[:, 1] * np.sin(alpha)
+    flip = rho < 0.0
+    rho = np.abs(rho)
+    alpha = np.where(flip, alpha + np.pi, alpha)
+    alpha = np.pi - np.mod(np.pi - alpha, 2.0 * np.pi)  # wrap to (-pi, pi]
+    return n, rho, alpha, np.stack((np.cos(alpha), np.sin(alpha)), axis=1)
+
+
+def _residual_chi2(p: np.ndarray, u: np.ndarray, sigma: np.ndarray, pts: np.ndarray, seg: np.ndarray,
+                   offsets: np.ndarray, rho: np.ndarray, normal: np.ndarray, residual_floor: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Return (incidence u.n, variance across the line, residual (P,), chi2 (k,)) of points p (P, 2)."""
+    incidence = np.einsum('ij,ij->i', u[pts], normal[seg])
+    var_perp = (sigma[pts] * incidence) ** 2
+    residual = np.einsum('ij,ij->i', p, normal[seg]) - rho[seg]
+    chi2 = np.add.reduceat(residual ** 2 / (var_perp + residual_floor ** 2 + 1e-18), offsets)
+    return incidence, var_perp, residual, chi2
+
+
+def straight_line_chi2(points: np.ndarray, u: np.ndarray, sigma: np.ndarray, pts: np.ndarray, seg: np.ndarray,
+                       offsets: np.ndarray, residual_floor: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Return (chi2, n points) per group of fit_lines' straight-line test, without its covariances.
+
+    split_segments needs only this at every level (half of fit_lines' work, measured).
+    """
+    p = points[pts]
+    n, rho, _, normal = _normal_form(p, seg, offsets)
+    return _residual_chi2(p, u, sigma, pts, seg, offsets, rho, normal, residual_floor)[3], n
 
 
 def fit_lines(points: np.ndarray, u: np.ndarray, sigma: np.ndarray, threshold: np.ndarray,
@@ -287,26 +333,13 @@ def fit_lines(points: np.ndarray, u: np.ndarray, sigma: np.ndarray, threshold: n
     chi2 = sum_i d_i^2 / (var_perp_i + residual_floor^2) tests the straight-line hypothesis.
     """
     p = points[pts]
-    n = np.diff(np.append(offsets, pts.size))
-    mean = np.add.reduceat(p, offsets, axis=0) / n[:, None]
-    d = p - mean[seg]
-    sxx = np.add.reduceat(d[:, 0] ** 2, offsets)
-    syy = np.add.reduceat(d[:, 1] ** 2, offsets)
-    sxy = np.add.reduceat(d[:, 0] * d[:, 1], offsets)
-    alpha = 0.5 * np.arctan2(-2.0 * sxy, syy - sxx)
-    rho = mean[:, 0] * np.cos(alpha) + mean[:, 1] * np.sin(alpha)
-    flip = rho < 0.0
-    rho = np.abs(rho)
-    alpha = np.where(flip, alpha + np.pi, alpha)
-    alpha = np.pi - np.mod(np.pi - alpha, 2.0 * np.pi)  # wrap to (-pi, pi]
-    normal = np.stack((np.cos(alpha), np.sin(alpha)), axis=1)
+    n, rho, alpha, normal = _normal_form(p, seg, offsets)
     tangent = np.stack((-normal[:, 1], normal[:, 0]), axis=1)
     s = np.einsum('ij,ij->i', p, tangent[seg])
     s_mean = np.add.reduceat(s, offsets) / n
     ds = s - s_mean[seg]
     s_ss = np.add.reduceat(ds ** 2, offsets)
-    incidence = np.einsum('ij,ij->i', u[pts], normal[seg])
-    var_perp = (sigma[pts] * incidence) ** 2
+    incidence, var_perp, residual, chi2 = _residual_chi2(p, u, sigma, pts, seg, offsets, rho, normal, residual_floor)
     a = -ds / s_ss[seg]
     b = 1.0 / n[seg] + s_mean[seg] * a
     cov = np.empty((n.size, 2, 2))
@@ -315,11 +348,9 @@ def fit_lines(points: np.ndarray, u: np.ndarray, sigma: np.ndarray, threshold: n
     cov[:, 0, 1] = cov[:, 1, 0] = np.add.reduceat(a * b * var_perp, offsets)
     gain = np.stack((np.add.reduceat(b * incidence, offsets), np.add.reduceat(a * incidence, offsets)), axis=1)
     cov += bias_sigma ** 2 * gain[:, :, None] * gain[:, None, :]
-    residual = np.einsum('ij,ij->i', p, normal[seg]) - rho[seg]
     rms_residual = np.sqrt(np.add.reduceat(residual ** 2, offsets) / n)
     rms_sigma = np.sqrt(np.add.reduceat(sigma[pts] ** 2, offsets) / n)
     max_ratio = np.maximum.reduceat(np.abs(residual) / threshold[pts], offsets)
-    chi2 = np.add.reduceat(residual ** 2 / (var_perp + residual_floor ** 2 + 1e-18), offsets)
     last = np.append(offsets[1:], pts.size) - 1
     foot = rho[:, None] * normal
     e0 = foot + s[offsets, None] * tangent

@@ -75,12 +75,16 @@ class GridGraph:
         self.pw = width + 2
         n = (height + 2) * self.pw
         self.n = n
-        off = (OFFSETS[:, 0] * self.pw + OFFSETS[:, 1]).astype(np.int32)
-        nb = np.arange(n, dtype=np.int32).reshape(n, 1) + off
+        self.offsets = (OFFSETS[:, 0] * self.pw + OFFSETS[:, 1]).astype(np.int64)  # node id steps (8,)
+        nb = np.arange(n, dtype=np.int32).reshape(n, 1) + self.offsets.astype(np.int32)
         np.clip(nb, 0, n - 1, out=nb)
         self.indices = nb.reshape(-1)
-        self.step = np.tile(np.where(np.abs(OFFSETS).sum(1) == 2, diagonal, 1.0), n)
+        self.edge_step = np.where(np.abs(OFFSETS).sum(1) == 2, diagonal, 1.0)  # step length per offset (8,)
         self.indptr = np.arange(0, 8 * n + 1, 8, dtype=np.int32)
+        # Node costs with a margin of one padded row + 1 on both ends: neighbour k of every node is
+        # then the slice shifted by offsets[k] (no gather); out-of-range neighbours read inf.
+        self._margin = self.pw + 1
+        self._padded = np.full(n + 2 * self._margin, np.inf)
 
     def node(self, row: np.ndarray, col: np.ndarray) -> np.ndarray:
         """Return graph node ids of cells (row, col)."""
@@ -96,15 +100,22 @@ class GridGraph:
         return np.asarray(values).reshape(self.height + 2, self.pw)[1:-1, 1:-1]
 
     def weighted(self, cost: np.ndarray, geometric: bool = False) -> sparse.csr_matrix:
-        """Return the CSR graph for cell costs (H, W) (inf = blocked); geometric: step*(c_u+c_v)/2."""
-        c = np.full((self.height + 2, self.pw), np.inf)
-        c[1:-1, 1:-1] = cost
-        c = c.reshape(-1)
-        if geometric:
-            data = self.step * 0.5 * (np.repeat(c, 8) + c[self.indices])
-        else:
-            data = self.step * c[self.indices]
-        return sparse.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+        """Return the CSR graph for cell costs (H, W) (inf = blocked); geometric: step*(c_u+c_v)/2.
+
+        Each call returns a new matrix (callers may keep it); only the cost scratch is reused.
+        """
+        m, n = self._margin, self.n
+        self._padded[m:m + n].reshape(self.height + 2, self.pw)[1:-1, 1:-1] = cost
+        own = self._padded[m:m + n]
+        data = np.empty((n, 8))
+        for k, (off, step) in enumerate(zip(self.offsets, self.edge_step)):
+            entered = self._padded[m + off:m + off + n]
+            if geometric:
+                np.add(own, entered, out=data[:, k])
+                data[:, k] *= 0.5 * step
+            else:
+                np.multiply(entered, step, out=data[:, k])
+        return sparse.csr_matrix((data.reshape(-1), self.indices, self.indptr), shape=(n, n))
 
 
 def path_from_predecessors(pred: np.ndarray, start: int, goal: int) -> np.ndarray:
@@ -117,6 +128,19 @@ def path_from_predecessors(pred: np.ndarray, start: int, goal: int) -> np.ndarra
         cur = int(pred[cur])
         out.append(cur)
     return np.asarray(out[::-1], dtype=np.int64)
+
+
+def path_corners(cells_rc: np.ndarray) -> np.ndarray:
+    """Return the indices (k',) of a cell path's (k, 2) cells where its step changes, first and last included.
+
+    The same polyline with fewer points: the cells left out lie on a straight run between two kept ones.
+    """
+    rc = np.asarray(cells_rc).reshape(-1, 2)
+    if len(rc) < 3:
+        return np.arange(len(rc))
+    step = np.diff(rc, axis=0)
+    turn = np.any(step[1:] != step[:-1], axis=1)
+    return np.flatnonzero(np.concatenate([[True], turn, [True]]))
 
 
 def path_cost(cells_rc: np.ndarray, cost: np.ndarray, diagonal: float = SQRT2, geometric: bool = False) -> float:

@@ -12,7 +12,7 @@ from scipy.sparse import csgraph
 from formation_localization.core.features import FeatureSet
 
 from formation_planning.core.global_planner import grid_graph, inflate
-from formation_planning.core.grid import GridSpec, path_cost, path_from_predecessors
+from formation_planning.core.grid import GridSpec, path_corners, path_cost, path_from_predecessors
 from formation_planning.core.rasterise import covariance_factor
 from formation_planning.core.risk_map import local_risk_map
 
@@ -342,7 +342,7 @@ class LocalResult:
     ok: bool
     dead_end: bool
     reason: str
-    path_map: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    path_map: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # every cell of the path
     target: int = -1
     cost: float = float('inf')
     cost_to_go: float = float('inf')
@@ -351,6 +351,11 @@ class LocalResult:
     obstacle: np.ndarray | None = None  # footprint-inflated obstacles (H, W)
     grid: GridSpec | None = None
     timing_ms: dict = field(default_factory=dict)
+    corners: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # path_map rows at turns
+
+    def polyline(self) -> np.ndarray:
+        """Return the path as its corner points (k', 2) [m]: the same polyline as path_map, fewer points."""
+        return self.path_map[self.corners] if len(self.corners) else self.path_map
 
 
 class LocalPlanner:
@@ -530,4 +535,5 @@ class LocalPlanner:
         nodes = path_from_predecessors(pred, source, target)
         cells = g.cell(nodes)
         path = map_xy.reshape(grid.height, grid.width, 2)[cells[:, 0], cells[:, 1]]
-        return LocalResult(True, False, '', path, int(cand[k]), float(reach[k]), float(togo[k]))
+        return LocalResult(True, False, '', path, int(cand[k]), float(reach[k]), float(togo[k]),
+                           corners=path_corners(cells))
