@@ -39,19 +39,21 @@ def ros_env() -> dict[str, str]:
     return env
 
 
-def stray_processes(token: str) -> list[int]:
-    """PIDs of live processes whose environment carries this test's FORMATION_TEST_TOKEN."""
-    needle = f'FORMATION_TEST_TOKEN={token}'.encode()
-    found = []
+def live_processes():
+    """Yield (pid, command line, environment) [bytes, NUL-separated] of every readable process but this one."""
     for entry in pathlib.Path('/proc').iterdir():
         if not entry.name.isdigit() or int(entry.name) == os.getpid():
             continue
         try:
-            if needle in (entry / 'environ').read_bytes().split(b'\0'):
-                found.append(int(entry.name))
+            yield int(entry.name), (entry / 'cmdline').read_bytes(), (entry / 'environ').read_bytes()
         except OSError:
             continue
-    return found
+
+
+def stray_processes(token: str) -> list[int]:
+    """PIDs of live processes whose environment carries this test's FORMATION_TEST_TOKEN."""
+    needle = f'FORMATION_TEST_TOKEN={token}'.encode()
+    return [pid for pid, _, environ in live_processes() if needle in environ.split(b'\0')]
 
 
 def reap_strays(token: str, timeout: float = 5.0) -> None:

@@ -31,7 +31,8 @@ import time
 
 import numpy as np
 
-from conftest import ROOT, wait_for
+from conftest import ROOT, live_processes, wait_for
+from formation_control.node_runtime import seconds_since_process_start
 from mission_common import LOCKSTEP_RTF
 
 ROS2 = str(ROOT / 'tooling' / 'bin' / 'ros2')
@@ -95,10 +96,8 @@ def child_pid(launch: subprocess.Popen, *needles: str) -> int | None:
 
 
 def process_start_monotonic(pid: int) -> float:
-    """Start time of a process on the time.monotonic() clock (from /proc, boot-time based)."""
-    ticks = int(pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[19])
-    uptime = float(pathlib.Path('/proc/uptime').read_text().split()[0])
-    return ticks / os.sysconf('SC_CLK_TCK') + (time.monotonic() - uptime)
+    """Start time of a process on the time.monotonic() clock."""
+    return time.monotonic() - seconds_since_process_start(pid)
 
 
 def kill(launch: subprocess.Popen, *needles: str) -> tuple[int, float]:
@@ -110,14 +109,9 @@ def kill(launch: subprocess.Popen, *needles: str) -> tuple[int, float]:
 
 def machine_load(token: str) -> str:
     """The load average and the formation processes not of this test (a restart measured under what load)."""
-    others = 0
-    for entry in pathlib.Path('/proc').iterdir():
-        try:
-            if entry.name.isdigit() and b'formation' in (entry / 'cmdline').read_bytes() \
-                    and f'FORMATION_TEST_TOKEN={token}'.encode() not in (entry / 'environ').read_bytes():
-                others += 1
-        except OSError:
-            continue
+    needle = f'FORMATION_TEST_TOKEN={token}'.encode()
+    others = sum(1 for _, cmdline, environ in live_processes()
+                 if b'formation' in cmdline and needle not in environ.split(b'\0'))
     return f'load average {os.getloadavg()}, {others} formation processes of other runs'
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 import time
 from typing import Callable
 
@@ -22,14 +23,14 @@ STARTUP_ERROR_EXIT_CODE = 2
 _imports_done_s = float('nan')  # set by run_node: the node module and its imports are loaded by then [s]
 
 
-def seconds_since_process_start() -> float:
-    """Return the wall time since this process started [s] (Linux /proc; NaN where unavailable).
+def seconds_since_process_start(pid: int | str = 'self') -> float:
+    """Return the wall time since a process (default: this one) started [s] (Linux /proc; NaN where unavailable).
 
     Issue 8 asks a restarted node to be back within 2 s of its restart: this is the clock that
     counts from the restart, the interpreter's start-up and imports included.
     """
     try:
-        with open('/proc/self/stat', encoding='ascii') as handle:
+        with open(f'/proc/{pid}/stat', encoding='ascii') as handle:
             ticks = int(handle.read().rsplit(')', 1)[1].split()[19])
         return time.clock_gettime(time.CLOCK_BOOTTIME) - ticks / os.sysconf('SC_CLK_TCK')
     except (OSError, ValueError, IndexError, AttributeError):
@@ -84,6 +85,94 @@ def params_file_problem(path: str) -> str:
     return ''
 
 
+MALLOC_TRIM_PERIOD_S = 30.0  # wall time between two malloc_trim(0) calls [s] (README "Soak run")
+MALLOC_TRIM_PERIOD_ENV = 'FORMATION_MALLOC_TRIM_PERIOD'  # overrides it; 0 = off
+
+
+def start_malloc_trim(environ: dict | None = None) -> threading.Thread | None:
+    """Return pages glibc keeps after numpy frees its arrays to the OS, every MALLOC_TRIM_PERIOD_S.
+
+    glibc keeps freed heap memory for reuse and gives back only the top of the heap, so a node that
+    allocates and frees multi-megabyte arrays every cycle (the planners) shows an RSS that climbs in
+    steps although what it uses does not: soak run of session 11, local planner, malloc_stats in use
+    flat at 53.9 MB while RSS rose 162 -> 178 MB in 4 minutes; malloc_trim(0) gave 16 MB back and
+    the RSS after each trim stayed at 162-169 MB. A daemon thread; ctypes releases the GIL for the
+    call. None where there is no glibc or the period is 0.
+    """
+    env = os.environ if environ is None else environ
+    try:
+        period = float(env.get(MALLOC_TRIM_PERIOD_ENV, MALLOC_TRIM_PERIOD_S))
+    except ValueError:
+        period = MALLOC_TRIM_PERIOD_S
+    if not period > 0.0:
+        return None
+    try:
+        import ctypes
+        trim = ctypes.CDLL('libc.so.6').malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+    def loop() -> None:
+        while True:
+            time.sleep(period)
+            trim(0)
+
+    thread = threading.Thread(target=loop, name='malloc_trim', daemon=True)
+    thread.start()
+    return thread
+
+
+MEMORY_TRACE_DIR_ENV = 'FORMATION_TRACEMALLOC_DIR'  # soak diagnosis: where traced nodes write their reports
+MEMORY_TRACE_NODES_ENV = 'FORMATION_TRACEMALLOC_NODES'  # comma-separated node names to trace (empty: none)
+MEMORY_TRACE_PERIOD_S = 60.0  # wall time between two reports [s]
+MEMORY_TRACE_TOP = 25  # allocation sites per report [1]
+
+
+def start_memory_trace(name: str, environ: dict | None = None) -> threading.Thread | None:
+    """Trace this node's Python allocations (tracemalloc) if the environment asks for it; else None.
+
+    With FORMATION_TRACEMALLOC_DIR=DIR and the node named in FORMATION_TRACEMALLOC_NODES, a daemon
+    thread writes DIR/<name>-<pid>.txt every MEMORY_TRACE_PERIOD_S: the traced total, and the
+    allocation sites that grew most since the first report (the warm-up baseline). numpy arrays
+    count (numpy reports its buffers to tracemalloc); allocator high-water marks and native (DDS)
+    memory do not, so RSS growing while the traced total stays flat points below Python.
+    """
+    env = os.environ if environ is None else environ
+    directory = env.get(MEMORY_TRACE_DIR_ENV, '')
+    if not directory or name not in [n.strip() for n in env.get(MEMORY_TRACE_NODES_ENV, '').split(',')]:
+        return None
+    import tracemalloc
+    tracemalloc.start(8)
+    path = os.path.join(directory, f'{name}-{os.getpid()}.txt')
+    os.makedirs(directory, exist_ok=True)
+
+    def report() -> None:
+        baseline = None
+        started = time.monotonic()
+        while True:
+            time.sleep(MEMORY_TRACE_PERIOD_S)
+            if not tracemalloc.is_tracing():
+                return
+            snapshot = tracemalloc.take_snapshot().filter_traces(
+                [tracemalloc.Filter(False, tracemalloc.__file__)])
+            current, peak = tracemalloc.get_traced_memory()
+            lines = [f'--- wall {time.monotonic() - started:.0f} s: traced {current / 2**20:.2f} MiB '
+                     f'(peak {peak / 2**20:.2f} MiB)']
+            if baseline is None:
+                baseline = snapshot
+            else:
+                for stat in snapshot.compare_to(baseline, 'traceback')[:MEMORY_TRACE_TOP]:
+                    frames = ' <- '.join(f'{f.filename.rsplit("/", 2)[-1]}:{f.lineno}'
+                                         for f in list(stat.traceback)[::-1][:4])  # the allocating frame first
+                    lines.append(f'{stat.size_diff / 1024:+10.1f} KiB {stat.count_diff:+7d} blocks  {frames}')
+            with open(path, 'a', encoding='utf-8') as handle:
+                handle.write('\n'.join(lines) + '\n')
+
+    thread = threading.Thread(target=report, name='memory_trace', daemon=True)
+    thread.start()
+    return thread
+
+
 def _fail(name: str, message: str) -> None:
     print(f'{name}: {message}', file=sys.stderr)
     sys.exit(STARTUP_ERROR_EXIT_CODE)
@@ -105,6 +194,8 @@ def run_node(name: str, factory: Callable[[], Node], args: list[str] | None = No
         _fail(name, f'bad arguments or parameter file: {one_line(exc)}')
     node = None
     code = 0
+    start_memory_trace(name)
+    start_malloc_trim()
     try:
         node = factory()
         rclpy.spin(node)

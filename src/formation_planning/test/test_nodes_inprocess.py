@@ -1,5 +1,6 @@
 """The three nodes in one process: map -> risk map -> global path (Fig. 3c) -> local path; bad messages."""
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +39,6 @@ def ros(tmp_path):
 
 
 def spin_until(executor, cond, timeout=TIMEOUT):
-    import time
     t0 = time.monotonic()
     while not cond() and time.monotonic() - t0 < timeout:
         executor.spin_once(timeout_sec=0.05)
@@ -86,9 +86,26 @@ def test_pipeline_and_bad_messages(ros):
         fused.header.frame_id = 'robot0/base_link'
         fused.features = feature_msgs_from_set(segment_lines([(-4.0, 1.475, 5.0, 1.475), (-4.0, -1.475, 5.0, -1.475)]))
 
+        clock = [0]
+
+        def restamp():
+            """A fresh stamp on the state and the view: the node pairs each view with its own state."""
+            clock[0] += 1
+            for msg in (st, fused):
+                msg.header.stamp.sec, msg.header.stamp.nanosec = clock[0] // 4, (clock[0] % 4) * 250_000_000
+
+        last_sent = [-1.0]
+
+        def publish_pair():
+            """State then view, freshly stamped, at most every 0.2 s (a laser's pace, not the spin loop's)."""
+            if time.monotonic() - last_sent[0] >= 0.2:
+                last_sent[0] = time.monotonic()
+                restamp()
+                state_pub.publish(st)
+                fused_pub.publish(fused)
+
         def publish_and_check():
-            state_pub.publish(st)
-            fused_pub.publish(fused)
+            publish_pair()
             return len(got['local']) > 0
         assert spin_until(ex, publish_and_check)
         local = np.array([[p.pose.position.x, p.pose.position.y] for p in got['local'][-1].poses])
@@ -103,6 +120,7 @@ def test_pipeline_and_bad_messages(ros):
         st.state = [2.5, 0.0, 0.0, 0.0, 0.0, np.pi, -1.3, -0.75, 0.0]
         # One dead-end cycle alone (a transient of the fused view) requests no replan (dead_end_cycles 3).
         for _ in range(2):  # one view (a second only if the first was lost): 1-2 dead-end cycles < 3
+            restamp()
             state_pub.publish(st)
             spin_until(ex, lambda: False, 0.3)
             fused_pub.publish(fused)
@@ -117,8 +135,7 @@ def test_pipeline_and_bad_messages(ros):
         fused.features, st.state = box_view, box_state
 
         def dead_end():
-            state_pub.publish(st)
-            fused_pub.publish(fused)
+            publish_pair()
             return nodes[1].stats['replans'] >= 1 and nodes[1].stats['plans'] >= 2
         assert spin_until(ex, dead_end)
         assert nodes[2].stats['dead_ends'] >= 1 and nodes[2].stats['replan_requests'] == 1

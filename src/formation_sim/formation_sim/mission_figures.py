@@ -13,7 +13,7 @@ ROBOT_COLOURS = ['tab:green', 'tab:blue', 'tab:orange', 'tab:purple', 'tab:brown
 
 
 def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_paths: list,
-                  local_paths: list, replan_points: list, samples: list, nees_upper: float, dof: int,
+                  local_paths: list, replan_points: list, samples, nees_upper: float, dof: int,
                   risk: tuple[np.ndarray, tuple[float, float, float]] | None = None,
                   shortcut_points: list | None = None) -> list[pathlib.Path]:
     """Write trajectories.png, nees.png, errors.png and shape_error.png; return their paths.
@@ -59,10 +59,10 @@ def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_paths
     ax.legend(loc='best', fontsize=8)
     ax.set_title('Trajectories, global path (dashed) and local paths (red)')
     written.append(_save(fig, out_dir / 'trajectories.png'))
-    if samples:
-        t = np.array([s['t'] for s in samples])
+    if len(samples):  # evaluation.ScoredSamples
+        t = samples.column('t')
         fig, ax = plt.subplots(figsize=(8, 3.5))
-        ax.plot(t, [s['nees'] / dof for s in samples], lw=1, label='NEES / dim')
+        ax.plot(t, samples.column('nees') / dof, lw=1, label='NEES / dim')
         ax.axhline(nees_upper / dof, color='r', ls='--', label='95 % upper bound / dim (one run)')
         ax.set_title(f'MD-EKF consistency (dim {dof})')
         ax.set_xlabel('sim time [s]')
@@ -70,8 +70,8 @@ def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_paths
         ax.set_yscale('log')
         ax.legend()
         written.append(_save(fig, out_dir / 'nees.png'))
-        err = np.array([s['err1'] for s in samples])
-        sig = np.array([s['sigma1'] for s in samples])
+        err = samples.columns('err1_x', 'err1_y', 'err1_theta')
+        sig = samples.columns('sigma1_x', 'sigma1_y', 'sigma1_theta')
         fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
         for k, (ax, name) in enumerate(zip(axes, ['x [m]', 'y [m]', 'θ [rad]'])):
             ax.plot(t, err[:, k], lw=1)
@@ -82,7 +82,7 @@ def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_paths
         axes[-1].set_xlabel('sim time [s]')
         written.append(_save(fig, out_dir / 'errors.png'))
         fig, ax = plt.subplots(figsize=(8, 3))
-        ax.plot(t, [s['shape'] for s in samples], lw=1)
+        ax.plot(t, samples.column('shape'), lw=1)
         ax.set_xlabel('sim time [s]')
         ax.set_ylabel('shape error [m]')
         ax.set_title('Formation shape error (RMS follower distance to its polygon slot, ground truth)')

@@ -28,7 +28,7 @@ import time
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from formation_msgs.msg import FormationState, MissionStatus
+from formation_msgs.msg import FeatureObservations, FormationState, MissionStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
@@ -140,7 +140,7 @@ class MissionMonitor(Node):
         self.wall_start = time.monotonic()
         self.truth: dict[str, collections.deque] = {r: collections.deque(maxlen=TRUTH_BUFFER) for r in self.robot_ids}
         self.pending: collections.deque = collections.deque(maxlen=PENDING_STATES)
-        self.samples: list[dict] = []
+        self.samples = evaluation.ScoredSamples()
         self.trajectories: dict[str, list[list[float]]] = {r: [] for r in self.robot_ids}
         self.collisions = 0
         self.collision_events: list[dict] = []  # what each collision was with (contact_gaps at the time)
@@ -161,6 +161,9 @@ class MissionMonitor(Node):
         self.scan_wall: dict[float, float] = {}
         self.cycle_ms: list[float] = []
         self.state_wall: dict[float, float] = {}  # scan stamp -> when md_ekf published its state [s]
+        self.observations_wall: dict[float, float] = {}  # scan stamp -> when its last observation was sent [s]
+        self.scan_to_observations_ms: list[float] = []  # extraction (every robot, every laser), DDS
+        self.observations_to_state_ms: list[float] = []  # md_ekf: gather, MD-EKF, fusion, DDS
         self.scan_to_state_ms: list[float] = []  # extraction, gather, MD-EKF, fusion, DDS
         self.state_to_map_ms: list[float] = []  # local planner (waits for the fused features), DDS
         self.diag_cycle_ms: list[float] = []
@@ -201,6 +204,8 @@ class MissionMonitor(Node):
                                      lambda msg, r=robot: self.on_ground_truth(r, msg), STATE_QOS)
         self.create_subscription(LaserScan, f'/{self.robot_ids[0]}/scan', self.on_leader_scan, SENSOR_QOS)
         self.create_subscription(FormationState, '/formation/state', self.on_state, STATE_QOS)
+        for robot in self.robot_ids:
+            self.create_subscription(FeatureObservations, f'/{robot}/observations', self.on_observations, SENSOR_QOS)
         self.create_subscription(UInt32, '/sim/collisions', self.on_collisions, LATCHED_QOS)
         self.create_subscription(MissionStatus, '/mission/status', self.on_status, STATE_QOS)
         self.create_subscription(MissionStatus, '/planning/local_status', self.on_local_status, STATE_QOS)
@@ -265,13 +270,30 @@ class MissionMonitor(Node):
         if state is not None:
             self.state_to_map_ms.append(1e3 * (end - state))
 
+    def on_observations(self, msg: FeatureObservations, info: dict) -> None:
+        """Note when the last observation of a scan stamp was sent (md_ekf's gather waits for it)."""
+        stamp = round(_stamp_s(msg.header.stamp), 3)
+        if stamp in self.scan_wall:
+            self.observations_wall[stamp] = max(self.observations_wall.get(stamp, 0.0), publish_time(info))
+        if len(self.observations_wall) > 100:
+            for key in sorted(self.observations_wall)[:50]:
+                del self.observations_wall[key]
+
     def note_state_time(self, stamp: float, info: dict) -> None:
-        """Split the leader cycle at md_ekf's state of a scan stamp (first half: scan -> state)."""
+        """Split the leader cycle at md_ekf's state of a scan stamp (first half: scan -> state).
+
+        The first half is split again at the last observation of that stamp that arrived before the
+        state (extraction on every robot's lasers, then md_ekf).
+        """
         start = self.scan_wall.get(stamp)
         if start is None:
             return
         published = publish_time(info)
         self.scan_to_state_ms.append(1e3 * (published - start))
+        observed = self.observations_wall.pop(stamp, None)
+        if observed is not None and start <= observed <= published:
+            self.scan_to_observations_ms.append(1e3 * (observed - start))
+            self.observations_to_state_ms.append(1e3 * (published - observed))
         self.state_wall[stamp] = published
         if len(self.state_wall) > 100:
             for key in sorted(self.state_wall)[:50]:
@@ -322,13 +344,12 @@ class MissionMonitor(Node):
         sigma = np.array([np.sqrt(np.clip(np.diag(np.asarray(p.covariance).reshape(3, 3)), 0, None))
                           for p in msg.absolute_poses])
         k = min(1, len(abs_err) - 1)
-        self.samples.append({
-            't': t, 'nees': value,
-            'pos_err2': float(np.mean(np.sum(abs_err[:, :2] ** 2, axis=1))),
-            'head_err2': float(np.mean(abs_err[:, 2] ** 2)),
-            'err1': abs_err[k].tolist(), 'sigma1': sigma[k].tolist(),
-            'shape': evaluation.shape_error(truth, self.offsets[1:]),
-        })
+        self.samples.append(
+            t=t, nees=value, pos_err2=np.mean(np.sum(abs_err[:, :2] ** 2, axis=1)),
+            head_err2=np.mean(abs_err[:, 2] ** 2),
+            err1_x=abs_err[k, 0], err1_y=abs_err[k, 1], err1_theta=abs_err[k, 2],
+            sigma1_x=sigma[k, 0], sigma1_y=sigma[k, 1], sigma1_theta=sigma[k, 2],
+            shape=evaluation.shape_error(truth, self.offsets[1:]))
 
     def on_collisions(self, msg: UInt32) -> None:
         """Track the simulator's collision count; note the smallest gaps when it grows (what was hit)."""
@@ -498,7 +519,7 @@ class MissionMonitor(Node):
 
     def summary(self) -> dict:
         """Return the summary.json content."""
-        nees = np.array([s['nees'] for s in self.samples])
+        nees = self.samples.column('nees')
         dof = 3 * len(self.robot_ids)
         _, upper = evaluation.chi2_bounds(dof, 1)
         cycle = np.array(self.cycle_ms)
@@ -524,9 +545,9 @@ class MissionMonitor(Node):
             'anees': float(nees.mean() / dof) if nees.size else None,
             'nees_dof': dof, 'nees_upper_bound_95': upper,
             'nees_below_upper_fraction': float(np.mean(nees <= upper)) if nees.size else None,
-            'position_rmse_m': float(np.sqrt(np.mean([s['pos_err2'] for s in self.samples]))) if self.samples else None,
-            'heading_rmse_rad': float(np.sqrt(np.mean([s['head_err2'] for s in self.samples]))) if self.samples else None,
-            'max_shape_error_m': float(max(s['shape'] for s in self.samples)) if self.samples else None,
+            'position_rmse_m': float(np.sqrt(np.mean(self.samples.column('pos_err2')))) if len(self.samples) else None,
+            'heading_rmse_rad': float(np.sqrt(np.mean(self.samples.column('head_err2')))) if len(self.samples) else None,
+            'max_shape_error_m': float(np.max(self.samples.column('shape'))) if len(self.samples) else None,
             'leader_cycle_ms': {'median': float(np.median(cycle)) if cycle.size else None,
                                 'p99': float(np.percentile(cycle, 99)) if cycle.size else None,
                                 'samples': int(cycle.size),
@@ -537,6 +558,8 @@ class MissionMonitor(Node):
                 name: {'median': float(np.median(v)) if v else None,
                        'p99': float(np.percentile(v, 99)) if v else None, 'samples': len(v)}
                 for name, v in (('scan_to_state', self.scan_to_state_ms),
+                                ('scan_to_last_observation', self.scan_to_observations_ms),
+                                ('last_observation_to_state', self.observations_to_state_ms),
                                 ('state_to_local_map', self.state_to_map_ms))},
             'md_ekf_stage_ms': stage, 'local_planner_cycle_ms': self.local_cycle,
             # compute only (no extraction, no DDS): md_ekf's whole update plus the local planner's cycle

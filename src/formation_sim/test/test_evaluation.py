@@ -82,3 +82,18 @@ def test_contact_gaps_name_the_wall_and_the_pair_in_contact():
     assert gaps[0][:2] == ('robot1', 'robot2') and gaps[0][2] == pytest.approx(0.7 - 0.8)
     assert gaps[1][:2] == ('robot0', 'wall') and gaps[1][2] == pytest.approx(0.45 - 0.4)
     assert len(gaps) == 3 + 3 and [g[2] for g in gaps] == sorted(g[2] for g in gaps)
+
+
+def test_scored_samples_keep_every_field_of_every_state_in_88_bytes():
+    from formation_sim.core.evaluation import SAMPLE_FIELDS, ScoredSamples
+    samples = ScoredSamples()
+    assert len(samples) == 0 and samples.column('nees').shape == (0,)
+    for k in range(5):
+        samples.append(**{name: 100 * k + i for i, name in enumerate(SAMPLE_FIELDS)})
+    assert len(samples) == 5
+    np.testing.assert_array_equal(samples.column('t'), [0, 100, 200, 300, 400])
+    np.testing.assert_array_equal(samples.columns('sigma1_theta', 'nees')[3], [309, 301])
+    assert samples._data.buffer_info()[1] * samples._data.itemsize == 5 * 88
+    with pytest.raises(KeyError):
+        samples.append(t=1.0)  # a state missing its other fields is not half stored
+    assert len(samples) == 5

@@ -351,15 +351,22 @@ def test_leader_cycle_is_split_at_the_state_of_the_same_scan():
     import types
     from formation_sim.mission_monitor_node import MissionMonitor
     monitor = types.SimpleNamespace(scan_wall={1.0: 100.0, 1.25: 100.25}, state_wall={}, cycle_ms=[],
-                                    scan_to_state_ms=[], state_to_map_ms=[])
+                                    scan_to_state_ms=[], state_to_map_ms=[], observations_wall={},
+                                    scan_to_observations_ms=[], observations_to_state_ms=[])
     header = types.SimpleNamespace(stamp=types.SimpleNamespace(sec=1, nanosec=0))
+    observation = types.SimpleNamespace(header=header)
 
     def src(t):
         return {'source_timestamp': int(round(t * 1e9))}
+    MissionMonitor.on_observations(monitor, observation, src(100.012))  # the leader's observation
+    MissionMonitor.on_observations(monitor, observation, src(100.020))  # the last follower's: gather done
+    MissionMonitor.on_observations(monitor, observation, src(100.004))  # arrives late, sent earlier
     MissionMonitor.note_state_time(monitor, 1.0, src(100.030))
     MissionMonitor.note_state_time(monitor, 7.0, src(100.040))  # no scan of that stamp: not counted
     MissionMonitor.on_local_grid(monitor, types.SimpleNamespace(header=header), src(100.055))
     assert monitor.scan_to_state_ms == pytest.approx([30.0], abs=1e-3)
+    assert monitor.scan_to_observations_ms == pytest.approx([20.0], abs=1e-3)
+    assert monitor.observations_to_state_ms == pytest.approx([10.0], abs=1e-3)
     assert monitor.state_to_map_ms == pytest.approx([25.0], abs=1e-3)
     assert monitor.cycle_ms == pytest.approx([55.0], abs=1e-3)
     assert monitor.state_wall == {}  # the matched state is used once

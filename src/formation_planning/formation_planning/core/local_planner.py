@@ -446,13 +446,15 @@ class LocalPlanner:
         c, s = np.cos(leader[2]), np.sin(leader[2])
         map_xy = self._local_xy @ np.array([[c, s], [-s, c]]) + np.asarray(leader[:2], dtype=float)  # leader ⊕ cell
         mr, mc, inside = self.memory_grid.cell_of(map_xy)
+        cell = mr * self.memory_grid.width + mc  # flat memory index (valid where inside)
+        flat = self.memory.reshape(-1)  # a view: writes go to the memory
         obs = observed.risk.reshape(-1).astype(np.float32)
         clear = (seen >= p.seen_probability).reshape(-1) & inside
-        self.memory[mr[clear], mc[clear]] = obs[clear]
+        flat[cell[clear]] = obs[clear]
         hit = (obs > p.obstacle_risk) & inside & ~clear
-        self.memory[mr[hit], mc[hit]] = np.fmax(self.memory[mr[hit], mc[hit]], obs[hit])
+        flat[cell[hit]] = np.fmax(flat[cell[hit]], obs[hit])
         mem = np.full(len(map_xy), np.nan)
-        mem[inside] = self.memory[mr[inside], mc[inside]]
+        mem[inside] = flat[cell[inside]]
         if self.prior is not None:
             fallback = self._lookup(self.prior[0], self.prior[1], map_xy, 0.0)
         else:

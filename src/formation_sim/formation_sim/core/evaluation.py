@@ -6,10 +6,43 @@ control may see.
 """
 from __future__ import annotations
 
+import array
+
 import numpy as np
 from scipy.stats import chi2
 
 from formation_control.core import formation_model, se2
+
+
+SAMPLE_FIELDS = ('t', 'nees', 'pos_err2', 'head_err2', 'err1_x', 'err1_y', 'err1_theta',
+                 'sigma1_x', 'sigma1_y', 'sigma1_theta', 'shape')  # one scored state [s, 1, m², rad², m, m, rad, ...]
+
+
+class ScoredSamples:
+    """The mission monitor's scored states, one row of SAMPLE_FIELDS each, in one float64 buffer.
+
+    88 bytes per state instead of a dict's ~800: a 30-minute soak scores 7 200 states, and the dicts
+    alone were +6 % of the monitor's memory (README "Soak run").
+    """
+
+    def __init__(self) -> None:
+        self._data = array.array('d')
+
+    def append(self, **values: float) -> None:
+        """Add one state; every field of SAMPLE_FIELDS must be given."""
+        self._data.extend([float(values[name]) for name in SAMPLE_FIELDS])
+
+    def __len__(self) -> int:
+        return len(self._data) // len(SAMPLE_FIELDS)
+
+    def columns(self, *names: str) -> np.ndarray:
+        """Return the named fields as a (states, len(names)) array (a copy)."""
+        rows = np.array(self._data, dtype=float).reshape(-1, len(SAMPLE_FIELDS))
+        return rows[:, [SAMPLE_FIELDS.index(n) for n in names]]
+
+    def column(self, name: str) -> np.ndarray:
+        """Return one field over all states (states,)."""
+        return self.columns(name)[:, 0]
 
 
 def leader_centric_error(estimate: np.ndarray, true_poses: np.ndarray) -> np.ndarray:
