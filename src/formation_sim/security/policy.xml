@@ -287,11 +287,16 @@
             <topic>/planning/local_status</topic>
             <topic>/planning/risk_map_grid</topic>
             <topic>/robot0/ground_truth</topic>
+            <topic>/robot0/observations</topic>
             <topic>/robot0/scan</topic>
             <topic>/robot1/ground_truth</topic>
+            <topic>/robot1/observations</topic>
             <topic>/robot2/ground_truth</topic>
+            <topic>/robot2/observations</topic>
             <topic>/robot3/ground_truth</topic>
+            <topic>/robot3/observations</topic>
             <topic>/robot4/ground_truth</topic>
+            <topic>/robot4/observations</topic>
             <topic>/sim/collisions</topic>
           </topics>
           <services reply="ALLOW">
