@@ -178,17 +178,19 @@ def _best_two_line_split(points: np.ndarray, pts: np.ndarray, seg: np.ndarray, o
     csum = np.vstack((np.zeros((1, 6)), np.cumsum(moments, axis=0)))
     local = np.arange(pts.size) - offsets[seg]       # m: the left piece is the first m points
     lengths = np.diff(np.append(offsets, pts.size))
-    left = csum[np.arange(pts.size)] - csum[offsets[seg]]
+    left = csum[:-1] - csum[offsets[seg]]
     total = csum[offsets + lengths] - csum[offsets]
     right = total[seg] - left
     sse = _scatter_sse(*left.T) + _scatter_sse(*right.T)
     valid = (local >= 2) & (local <= lengths[seg] - 2) & selected[seg]
     sse = np.where(valid, sse, np.inf)
     best = np.minimum.reduceat(sse, offsets)
-    at_best = (sse == best[seg]) & valid
-    first_seg, first_pos = np.unique(seg[at_best], return_index=True)
+    at = np.flatnonzero((sse == best[seg]) & valid)  # candidate splits at their segment's least SSE
+    first = np.ones(at.size, dtype=bool)  # seg is sorted: the first candidate of each segment
+    first[1:] = seg[at[1:]] != seg[at[:-1]]
+    first_seg = seg[at[first]]
     m = np.zeros(offsets.size, dtype=int)
-    m[first_seg] = local[np.flatnonzero(at_best)[first_pos]]
+    m[first_seg] = local[at[first]]
     # A segment too short for two pieces of two points: split in the middle (pieces get dropped).
     no_split = selected.copy()
     no_split[first_seg] = False
@@ -232,7 +234,8 @@ def split_segments(points: np.ndarray, u: np.ndarray, sigma: np.ndarray, thresho
         if not split.any():
             start, stop = start[:0], stop[:0]
             break
-        k = start[split] + _best_two_line_split(points, pts, seg, offsets, split)
+        s_pts, s_seg, s_offsets = _ranges_to_indices(start[split], stop[split])  # only the pieces to split
+        k = start[split] + _best_two_line_split(points, s_pts, s_seg, s_offsets, np.ones(s_offsets.size, dtype=bool))
         s, e = start[split], stop[split]
         start = np.concatenate((s, k))
         stop = np.concatenate((k, e))
