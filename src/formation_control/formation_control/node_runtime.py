@@ -100,11 +100,14 @@ def start_malloc_trim(environ: dict | None = None) -> threading.Thread | None:
     call. None where there is no glibc or the period is 0.
     """
     env = os.environ if environ is None else environ
+    value = env.get(MALLOC_TRIM_PERIOD_ENV, str(MALLOC_TRIM_PERIOD_S))
     try:
-        period = float(env.get(MALLOC_TRIM_PERIOD_ENV, MALLOC_TRIM_PERIOD_S))
+        period = float(value)
     except ValueError:
-        period = MALLOC_TRIM_PERIOD_S
-    if not period > 0.0:
+        period = float('nan')
+    if not period >= 0.0:
+        raise ConfigError(f'environment {MALLOC_TRIM_PERIOD_ENV}: expected seconds >= 0 (0 = off), got {value!r}')
+    if period == 0.0:
         return None
     try:
         import ctypes
@@ -194,9 +197,9 @@ def run_node(name: str, factory: Callable[[], Node], args: list[str] | None = No
         _fail(name, f'bad arguments or parameter file: {one_line(exc)}')
     node = None
     code = 0
-    start_memory_trace(name)
-    start_malloc_trim()
     try:
+        start_memory_trace(name)
+        start_malloc_trim()
         node = factory()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -1,4 +1,7 @@
-"""node_runtime: the opt-in memory trace of soak runs."""
+"""node_runtime: the opt-in memory trace and the periodic malloc_trim of every node."""
+import pytest
+
+
 def test_memory_trace_only_for_the_nodes_named(tmp_path, monkeypatch):
     """Off unless the node is listed; on, it writes periodic reports naming the sites that grew."""
     import time
@@ -30,6 +33,9 @@ def test_malloc_trim_gives_freed_heap_pages_back(monkeypatch):
     import time
     from formation_control import node_runtime
     assert node_runtime.start_malloc_trim({node_runtime.MALLOC_TRIM_PERIOD_ENV: '0'}) is None
+    for bad in ('soon', '-1', 'nan'):
+        with pytest.raises(node_runtime.ConfigError, match=node_runtime.MALLOC_TRIM_PERIOD_ENV):
+            node_runtime.start_malloc_trim({node_runtime.MALLOC_TRIM_PERIOD_ENV: bad})
     libc = ctypes.CDLL('libc.so.6')
     libc.malloc.restype = ctypes.c_void_p
     libc.free.argtypes = [ctypes.c_void_p]

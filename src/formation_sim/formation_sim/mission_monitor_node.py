@@ -18,6 +18,7 @@ stop_on_collision, at a collision. Off by default: the normal mission is unchang
 """
 from __future__ import annotations
 
+import array
 import collections
 import json
 import math
@@ -159,13 +160,13 @@ class MissionMonitor(Node):
         self.replan_points: list[list[float]] = []
         self.risk_grid: tuple[np.ndarray, tuple[float, float, float]] | None = None
         self.scan_wall: dict[float, float] = {}
-        self.cycle_ms: list[float] = []
+        self.cycle_ms = array.array('d')  # per scan [ms]: floats unboxed (8 B each; a soak keeps 7 200)
         self.state_wall: dict[float, float] = {}  # scan stamp -> when md_ekf published its state [s]
         self.observations_wall: dict[float, float] = {}  # scan stamp -> when its last observation was sent [s]
-        self.scan_to_observations_ms: list[float] = []  # extraction (every robot, every laser), DDS
-        self.observations_to_state_ms: list[float] = []  # md_ekf: gather, MD-EKF, fusion, DDS
-        self.scan_to_state_ms: list[float] = []  # extraction, gather, MD-EKF, fusion, DDS
-        self.state_to_map_ms: list[float] = []  # local planner (waits for the fused features), DDS
+        self.scan_to_observations_ms = array.array('d')  # extraction (every robot, every laser), DDS
+        self.observations_to_state_ms = array.array('d')  # md_ekf: gather, MD-EKF, fusion, DDS
+        self.scan_to_state_ms = array.array('d')  # extraction, gather, MD-EKF, fusion, DDS
+        self.state_to_map_ms = array.array('d')  # local planner (waits for the fused features), DDS
         self.diag_cycle_ms: list[float] = []
         self.stage_ms: dict[str, list[float]] = collections.defaultdict(list)
         self.local_cycle = {'median': None, 'p99': None}
