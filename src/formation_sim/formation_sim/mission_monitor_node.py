@@ -96,6 +96,16 @@ def publish_time(info: dict) -> float:
     return stamp * 1e-9 if stamp else time.time()
 
 
+STAMP_TIMES_KEPT = 100  # scan stamps a stamp -> wall time table holds before its oldest half goes [1]
+
+
+def keep_newest(times_by_stamp: dict[float, float], limit: int = STAMP_TIMES_KEPT) -> None:
+    """Drop the older half of a stamp-keyed table once it holds more than limit stamps (bounded memory)."""
+    if len(times_by_stamp) > limit:
+        for key in sorted(times_by_stamp)[:limit // 2]:
+            del times_by_stamp[key]
+
+
 class MissionMonitor(Node):
     """Record the mission, decide its outcome and write the results."""
 
@@ -257,9 +267,7 @@ class MissionMonitor(Node):
         t = round(_stamp_s(msg.header.stamp), 3)
         self.scan_wall[t] = publish_time(info)
         self.scan_stamps.add(t)
-        if len(self.scan_wall) > 100:
-            for key in sorted(self.scan_wall)[:50]:
-                del self.scan_wall[key]
+        keep_newest(self.scan_wall)
 
     def on_local_grid(self, msg: OccupancyGrid, info: dict) -> None:
         """End of the leader cycle: the local risk map of a scan stamp was planned on (scan → plan latency)."""
@@ -276,9 +284,7 @@ class MissionMonitor(Node):
         stamp = round(_stamp_s(msg.header.stamp), 3)
         if stamp in self.scan_wall:
             self.observations_wall[stamp] = max(self.observations_wall.get(stamp, 0.0), publish_time(info))
-        if len(self.observations_wall) > 100:
-            for key in sorted(self.observations_wall)[:50]:
-                del self.observations_wall[key]
+        keep_newest(self.observations_wall)
 
     def note_state_time(self, stamp: float, info: dict) -> None:
         """Split the leader cycle at md_ekf's state of a scan stamp (first half: scan -> state).
@@ -296,9 +302,7 @@ class MissionMonitor(Node):
             self.scan_to_observations_ms.append(1e3 * (observed - start))
             self.observations_to_state_ms.append(1e3 * (published - observed))
         self.state_wall[stamp] = published
-        if len(self.state_wall) > 100:
-            for key in sorted(self.state_wall)[:50]:
-                del self.state_wall[key]
+        keep_newest(self.state_wall)
 
     def on_state(self, msg: FormationState, info: dict) -> None:
         """Queue a state for scoring once ground truth covers its stamp."""

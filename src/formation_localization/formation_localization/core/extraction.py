@@ -167,9 +167,8 @@ def _scatter_sse(n: np.ndarray, sx: np.ndarray, sy: np.ndarray, sxx: np.ndarray,
     return np.maximum(0.5 * (cxx + cyy) - np.sqrt((0.5 * (cxx - cyy)) ** 2 + cxy ** 2), 0.0)
 
 
-def _best_two_line_split(points: np.ndarray, pts: np.ndarray, seg: np.ndarray, offsets: np.ndarray,
-                         selected: np.ndarray) -> np.ndarray:
-    """Return, per selected segment, the local index m minimising SSE(first m points) + SSE(the rest).
+def _best_two_line_split(points: np.ndarray, pts: np.ndarray, seg: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Return, per segment, the local index m minimising SSE(first m points) + SSE(the rest).
 
     Prefix sums make every candidate split O(1): one pass over all points of all segments.
     """
@@ -182,7 +181,7 @@ def _best_two_line_split(points: np.ndarray, pts: np.ndarray, seg: np.ndarray, o
     total = csum[offsets + lengths] - csum[offsets]
     right = total[seg] - left
     sse = _scatter_sse(*left.T) + _scatter_sse(*right.T)
-    valid = (local >= 2) & (local <= lengths[seg] - 2) & selected[seg]
+    valid = (local >= 2) & (local <= lengths[seg] - 2)
     sse = np.where(valid, sse, np.inf)
     best = np.minimum.reduceat(sse, offsets)
     at = np.flatnonzero((sse == best[seg]) & valid)  # candidate splits at their segment's least SSE
@@ -192,10 +191,10 @@ def _best_two_line_split(points: np.ndarray, pts: np.ndarray, seg: np.ndarray, o
     m = np.zeros(offsets.size, dtype=int)
     m[first_seg] = local[at[first]]
     # A segment too short for two pieces of two points: split in the middle (pieces get dropped).
-    no_split = selected.copy()
+    no_split = np.ones(offsets.size, dtype=bool)
     no_split[first_seg] = False
     m[no_split] = lengths[no_split] // 2
-    return m[selected]
+    return m
 
 
 def split_segments(points: np.ndarray, u: np.ndarray, sigma: np.ndarray, threshold: np.ndarray,
@@ -235,7 +234,7 @@ def split_segments(points: np.ndarray, u: np.ndarray, sigma: np.ndarray, thresho
             start, stop = start[:0], stop[:0]
             break
         s_pts, s_seg, s_offsets = _ranges_to_indices(start[split], stop[split])  # only the pieces to split
-        k = start[split] + _best_two_line_split(points, s_pts, s_seg, s_offsets, np.ones(s_offsets.size, dtype=bool))
+        k = start[split] + _best_two_line_split(points, s_pts, s_seg, s_offsets)
         s, e = start[split], stop[split]
         start = np.concatenate((s, k))
         stop = np.concatenate((k, e))
