@@ -3,7 +3,8 @@
 # Runs every scenario of mission.launch.yaml (tooling/run_demo.sh each, one after the other)
 # and writes RESULTS_DIR/scenarios.md: one row per run from its summary.json.
 # Runs: door_opens, door_risky, door_risky_short, door_safe with 3 robots; door_opens with 2 and 5; loop_250m
-# with 3. Each run is bounded by DEMO_WALL_TIMEOUT (default 270 s for door_opens, 900 s otherwise). Exit 0 only if every run
+# with 3. Each run is bounded by DEMO_WALL_TIMEOUT (default 270 s for door_opens, 900 s otherwise; loop_250m 1800 s:
+# its 900 s of sim time at the ~0.6 real-time factor lockstep achieves here). Exit 0 only if every run
 # reached its goal with zero collisions (the table is written either way).
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -14,7 +15,8 @@ failed=0
 for run in "${runs[@]}"; do
   read -r scenario robots <<< "$run"
   echo "=== $scenario, $robots robots ==="
-  RESULTS_DIR="$out/r$robots" tooling/run_demo.sh "$scenario" "$robots" || failed=$((failed + 1))
+  wall=$([[ "$scenario" == loop_250m ]] && echo "${DEMO_WALL_TIMEOUT:-1800}" || echo "${DEMO_WALL_TIMEOUT:-}")
+  RESULTS_DIR="$out/r$robots" DEMO_WALL_TIMEOUT="$wall" tooling/run_demo.sh "$scenario" "$robots" || failed=$((failed + 1))
 done
 python -m formation_sim.scenario_table "$out" --out "$out/scenarios.md"
 echo "wrote $out/scenarios.md ($failed of ${#runs[@]} runs failed)"

@@ -28,6 +28,9 @@ DIAGNOSTICS_QOS = STATE_QOS
 SCAN_QOS = qos_profile_sensor_data
 DIAGNOSTICS_PERIOD = 1.0  # [s]
 WARN_THROTTLE = 2.0  # [s]
+# Path points beyond this are garbage (formation_localization's MAX_ABS too): differences of two finite
+# coordinates near 1e308 overflow to inf, and arc lengths with them (a fuzzed path crashed the leader).
+MAX_PATH_COORD = 1e6  # [m]
 
 
 def declare(node: Node, name: str, default: Any, description: str) -> Any:
@@ -118,9 +121,10 @@ def stamp_seconds(stamp: Any) -> float:
 
 
 def path_xy(msg: Any) -> np.ndarray | None:
-    """Return a nav_msgs/Path's points (k,2) in the map frame; None if its frame is not map or a point not finite."""
+    """Return a nav_msgs/Path's points (k,2) in the map frame; None if its frame is not map or a point is not
+    finite or beyond MAX_PATH_COORD."""
     xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=float).reshape(-1, 2)
-    if msg.header.frame_id not in ('map', '') or not np.all(np.isfinite(xy)):
+    if msg.header.frame_id not in ('map', '') or not np.all(np.abs(xy) <= MAX_PATH_COORD):  # NaN fails too
         return None
     return xy
 
@@ -153,7 +157,7 @@ def checked_path(node: Node, msg: Any, counters: dict) -> np.ndarray | None:
     xy = path_xy(msg)
     if xy is None:
         counters['paths_rejected'] += 1
-        node.get_logger().warn(f'path rejected (frame "{msg.header.frame_id}" or non-finite points)',
+        node.get_logger().warn(f'path rejected (frame "{msg.header.frame_id}", or points non-finite or beyond {MAX_PATH_COORD:g} m)',
                                throttle_duration_sec=WARN_THROTTLE)
     return xy
 

@@ -53,3 +53,30 @@ def test_resample_keeps_the_ends_and_the_spacing():
     steps = np.hypot(*np.diff(out, axis=0).T)
     assert out.shape == (8, 2) and np.all(steps <= 0.25 + 1e-12) and np.allclose(steps[:-1], 0.25)
     np.testing.assert_allclose(resample(np.array([[2.0, 3.0]]), 0.25), [[2.0, 3.0]])
+
+
+def test_path_xy_rejects_other_frames_and_points_non_finite_or_beyond_1e6_m():
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+    from formation_control.ros_common import path_xy
+
+    def path(points, frame='map'):
+        msg = Path()
+        msg.header.frame_id = frame
+        for x, y in points:
+            p = PoseStamped()
+            p.pose.position.x, p.pose.position.y = x, y
+            msg.poses.append(p)
+        return msg
+    np.testing.assert_array_equal(path_xy(path([(0.0, 1.0), (1e6, -1e6)])), [[0.0, 1.0], [1e6, -1e6]])
+    assert path_xy(path([])).shape == (0, 2)
+    for bad in ([(0.0, 0.0), (1e308, -1e308)], [(0.0, 0.0), (1.5e6, 0.0)], [(float('nan'), 0.0)],
+                [(0.0, float('-inf'))]):
+        assert path_xy(path(bad)) is None, bad
+    assert path_xy(path([(0.0, 0.0)], frame='odom')) is None
+
+
+def test_resample_refuses_an_overflowing_polyline():
+    from formation_control.core.give_way import resample
+    with pytest.raises(ValueError, match='length'):
+        resample(np.array([[-1e308, 0.0], [1e308, 0.0]]), 0.25)

@@ -16,6 +16,7 @@ import pytest
 DOMAIN_ID = str(30 + os.getpid() % 25)
 
 import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from formation_msgs.msg import FormationState, MissionStatus  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
 from nav_msgs.msg import Path  # noqa: E402
@@ -40,13 +41,14 @@ def harness():
     rclpy.init()
     node = rclpy.create_node('leader_test_probe')
     reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    h = {'node': node, 'cmds': [], 'status': [], 'proc': proc}
+    h = {'node': node, 'cmds': [], 'status': [], 'diag': [], 'proc': proc}
     h['state_pub'] = node.create_publisher(FormationState, '/formation/state', reliable)
     h['path_pub'] = node.create_publisher(Path, '/planning/local_path', reliable)
     h['scan_pub'] = node.create_publisher(LaserScan, '/robot0/scan', qos_profile_sensor_data)
     node.create_subscription(Twist, '/robot0/cmd_vel',
                              lambda m: h['cmds'].append((time.monotonic(), m.linear.x, m.angular.z)), reliable)
     node.create_subscription(MissionStatus, '/mission/leader_status', lambda m: h['status'].append(m), reliable)
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: h['diag'].append(m), reliable)
     try:
         yield h
     finally:
@@ -150,3 +152,31 @@ def test_leader_stops_on_stale_state(harness):
         rclpy.spin_once(node, timeout_sec=0.1)
     late = np.array([c for c in harness['cmds'] if c[0] > t_stop + 1.0 + 0.6])
     assert late.shape[0] >= 5 and np.all(late[:, 1:] == 0.0)
+
+
+def _counter(diag: list, key: str) -> int:
+    values = [kv.value for m in diag for st in m.status if st.name.endswith('leader') for kv in st.values
+              if kv.key == key]
+    return int(values[-1]) if values else -1
+
+
+def test_a_path_at_1e308_m_is_rejected_and_counted_the_leader_lives_on(harness):
+    # The fuzzer's path that killed the leader in CI (stop 17): finite points whose differences overflow.
+    node = harness['node']
+    pose = np.array([0.0, 0.0, 0.0])
+    hostile = _path(node)
+    for k, p in enumerate(hostile.poses):
+        p.pose.position.x, p.pose.position.y = (1e308, -1e308) if k % 2 else (-1e308, 1e308)
+    far = _path(node)
+    far.poses[-1].pose.position.x = 2e6  # beyond MAX_PATH_COORD (1e6 m), finite differences
+    harness['diag'].clear()
+    t0 = time.monotonic()
+    while time.monotonic() < t0 + 3.0:
+        harness['path_pub'].publish(hostile)
+        harness['path_pub'].publish(far)
+        harness['state_pub'].publish(_state(node, pose))
+        harness['scan_pub'].publish(_scan(node))
+        rclpy.spin_once(node, timeout_sec=0.1)
+        assert harness['proc'].poll() is None, harness['proc'].stderr.read().decode()
+    received, rejected = _counter(harness['diag'], 'paths_received'), _counter(harness['diag'], 'paths_rejected')
+    assert rejected >= 20 and received - rejected >= 2  # the good paths of the tests before it count too

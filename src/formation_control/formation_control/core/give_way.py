@@ -78,10 +78,16 @@ def give_way_force(position: np.ndarray, ahead: np.ndarray, clearance: float, ga
 
 
 def resample(polyline: np.ndarray, step: float) -> np.ndarray:
-    """Return the polyline (k,2) resampled every ``step`` [m] along it, both end points kept."""
+    """Return the polyline (k,2) resampled every ``step`` [m] along it, both end points kept.
+
+    ValueError if its length is not finite (points near 1e308 overflow): callers bound their paths.
+    """
     points = np.asarray(polyline, dtype=float).reshape(-1, 2)
     if points.shape[0] < 2 or not step > 0.0:
         return points.copy()
-    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+    with np.errstate(over='ignore', invalid='ignore'):
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+    if not np.isfinite(cum[-1]):
+        raise ValueError(f'polyline length is {cum[-1]}')
     s = np.append(np.arange(0.0, cum[-1], step), cum[-1])
     return np.column_stack([np.interp(s, cum, points[:, 0]), np.interp(s, cum, points[:, 1])])
