@@ -35,6 +35,11 @@ def declare(node: Node, name: str, default: Any, description: str) -> Any:
     return node.declare_parameter(name, default, ParameterDescriptor(description=description)).value
 
 
+# A risk map's grid: cells of 1 mm to 100 m, origin within 1000 km (formation_localization's MAX_ABS).
+MIN_RESOLUTION, MAX_RESOLUTION = 1e-3, 1e2  # [m]
+MAX_COORD = 1e6  # [m]
+
+
 def grid_from_info(info: MapMetaData) -> GridSpec:
     """Return the GridSpec of a MapMetaData (origin orientation assumed identity)."""
     return GridSpec(float(info.origin.position.x), float(info.origin.position.y), float(info.resolution),
@@ -74,8 +79,13 @@ def occupancy_msg(risk: np.ndarray, grid: GridSpec, header: Any) -> OccupancyGri
 def risk_from_msg(msg: RiskMapMsg, allow_nan: bool = False) -> tuple[np.ndarray, GridSpec]:
     """Return (risk (H, W), grid) of a RiskMap message; ValueError naming the problem."""
     grid = grid_from_info(msg.info)
-    if grid.width <= 0 or grid.height <= 0 or not math.isfinite(grid.resolution) or grid.resolution <= 0:
-        raise ValueError('risk map has an empty grid or bad resolution')
+    if grid.width <= 0 or grid.height <= 0:
+        raise ValueError(f'risk map grid is empty ({grid.width} x {grid.height})')
+    # The observed map is pooled by prior / observed resolution: 1e-300 m asked for 1e299-cell blocks.
+    if not MIN_RESOLUTION <= grid.resolution <= MAX_RESOLUTION:
+        raise ValueError(f'risk map resolution {grid.resolution:g} m outside [{MIN_RESOLUTION:g}, {MAX_RESOLUTION:g}]')
+    if not max(abs(grid.origin_x), abs(grid.origin_y)) <= MAX_COORD:  # NaN fails too
+        raise ValueError(f'risk map origin ({grid.origin_x:g}, {grid.origin_y:g}) beyond {MAX_COORD:g} m')
     risk = np.asarray(msg.risk, dtype=float)
     if risk.size != grid.cells:
         raise ValueError(f'risk map has {risk.size} cells, info says {grid.cells}')
