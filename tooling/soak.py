@@ -10,13 +10,14 @@ the scenario's lap_goals, the loop's four corners, round and round until the sim
 every ~10 s of wall time reads VmRSS from /proc/<pid>/status of each node process of the launch
 (the launcher's children, by PID, named by their `__ns`/`__node` remaps). At the end it reports per
 node the RSS after the warm-up (median of the first 3 samples at sim time >= warm-up), at the end
-(median of the last 3 samples while the mission still ran), the growth in % (goal: < 5 %) and the
-least-squares slope after the warm-up, plus from summary.json the leader cycle p99, messages
+(median of the last 3 samples while the mission still ran), the growth in % (goal: < 5 %), the
+growth of the floor and of the peak RSS from the first to the last tenth of the samples (window_growth:
+tells a leak from a working set that comes and goes) and the least-squares slope after the warm-up, plus from summary.json the leader cycle p99, messages
 dropped, laps, distance travelled and collisions. Writes <results-dir>/loop_250m/soak.json and
 prints a Markdown table. Exit 0 if the mission ran to its duration and every node's growth is
 below the goal, 1 otherwise (the table is printed either way).
 
-The statistics (`rss_report`, `progress_time`, `node_label`) are pure functions tested in
+The statistics (`rss_report`, `window_growth`, `progress_time`, `node_label`) are pure functions tested in
 src/formation_sim/test/test_soak.py.
 """
 from __future__ import annotations
@@ -33,6 +34,7 @@ import time
 
 GROWTH_GOAL_PCT = 5.0       # issue 8: memory flat after warm-up
 EDGE_SAMPLES = 3            # samples whose median is the warm / end value
+WINDOW_FRACTION = 0.1       # the first / last tenth of the post-warm-up samples: floor and peak growth
 _PROGRESS = re.compile(r'\[mission\] t=\s*([0-9.]+) s')
 
 
@@ -77,7 +79,7 @@ def rss_report(samples: list[dict], warmup_s: float, edge: int = EDGE_SAMPLES) -
     for node in nodes:
         pts = [(s['sim_t'], s['rss_kb'][node]) for s in post if node in s['rss_kb']]
         row = {'samples': len(pts), 'rss_warm_kb': None, 'rss_end_kb': None, 'rss_max_kb': None,
-               'growth_pct': None, 'slope_kb_per_min': None}
+               'growth_pct': None, 'slope_kb_per_min': None, 'floor_growth_pct': None, 'peak_growth_pct': None}
         if len(pts) >= 2:
             k = max(1, min(edge, len(pts) // 2))
             warm = _median([r for _, r in pts[:k]])
@@ -89,8 +91,26 @@ def rss_report(samples: list[dict], warmup_s: float, edge: int = EDGE_SAMPLES) -
             slope = sum((t - mt) * (r - mr) for t, r in pts) / var * 60.0 if var > 0 else 0.0
             row.update(rss_warm_kb=warm, rss_end_kb=end, rss_max_kb=max(r for _, r in pts),
                        growth_pct=100.0 * (end - warm) / warm if warm > 0 else None, slope_kb_per_min=slope)
+            row.update(window_growth([r for _, r in pts]))
         out[node] = row
     return out
+
+
+def window_growth(rss: list[float], fraction: float = WINDOW_FRACTION, least: int = EDGE_SAMPLES) -> dict:
+    """Return the growth [%] of the minimum (floor) and of the maximum (peak) RSS from the first to the
+    last window of ``rss`` (each ``fraction`` of the samples, at least ``least``, never overlapping).
+
+    The end-point medians of rss_report read a working set that comes and goes (the global planner's
+    replans, 136 <-> 160 MiB in session 11) as growth when the last samples fall on it: a leak raises
+    the floor and the peak alike, a transient working set that was already there at the start neither,
+    and one that appeared only later (new work) the peak alone. None when there are too few samples.
+    """
+    k = max(least, int(fraction * len(rss)))
+    if len(rss) < 2 * k or k < 1:
+        return {'floor_growth_pct': None, 'peak_growth_pct': None}
+    first, last = rss[:k], rss[-k:]
+    return {'floor_growth_pct': 100.0 * (min(last) - min(first)) / min(first) if min(first) > 0 else None,
+            'peak_growth_pct': 100.0 * (max(last) - max(first)) / max(first) if max(first) > 0 else None}
 
 
 # ----------------------------------------------------------------- process inspection (Linux /proc)
@@ -148,13 +168,16 @@ def fmt_kb(v) -> str:
 
 
 def table(report: dict[str, dict]) -> str:
-    lines = ['| node | RSS after warm-up [MiB] | RSS at end [MiB] | growth [%] | slope [kB/sim min] | samples |',
-             '|---|---|---|---|---|---|']
+    lines = ['| node | RSS after warm-up [MiB] | RSS at end [MiB] | growth [%] | floor / peak growth [%] '
+             '| slope [kB/sim min] | samples |',
+             '|---|---|---|---|---|---|---|']
+
+    def pct(v) -> str:
+        return '–' if v is None else f'{v:+.2f}'
     for node, r in report.items():
-        g = '–' if r['growth_pct'] is None else f"{r['growth_pct']:+.2f}"
         s = '–' if r['slope_kb_per_min'] is None else f"{r['slope_kb_per_min']:+.1f}"
-        lines.append(f"| {node} | {fmt_kb(r['rss_warm_kb'])} | {fmt_kb(r['rss_end_kb'])} | {g} | {s} "
-                     f"| {r['samples']} |")
+        lines.append(f"| {node} | {fmt_kb(r['rss_warm_kb'])} | {fmt_kb(r['rss_end_kb'])} | {pct(r['growth_pct'])} "
+                     f"| {pct(r.get('floor_growth_pct'))} / {pct(r.get('peak_growth_pct'))} | {s} | {r['samples']} |")
     return '\n'.join(lines)
 
 

@@ -115,14 +115,7 @@ def start_malloc_trim(environ: dict | None = None) -> threading.Thread | None:
     except (OSError, AttributeError):
         return None
 
-    def loop() -> None:
-        while True:
-            time.sleep(period)
-            trim(0)
-
-    thread = threading.Thread(target=loop, name='malloc_trim', daemon=True)
-    thread.start()
-    return thread
+    return _every(period, lambda: trim(0), 'malloc_trim')
 
 
 MEMORY_TRACE_DIR_ENV = 'FORMATION_TRACEMALLOC_DIR'  # soak diagnosis: where traced nodes write their reports
@@ -149,29 +142,41 @@ def start_memory_trace(name: str, environ: dict | None = None) -> threading.Thre
     path = os.path.join(directory, f'{name}-{os.getpid()}.txt')
     os.makedirs(directory, exist_ok=True)
 
-    def report() -> None:
-        baseline = None
-        started = time.monotonic()
-        while True:
-            time.sleep(MEMORY_TRACE_PERIOD_S)
-            if not tracemalloc.is_tracing():
-                return
-            snapshot = tracemalloc.take_snapshot().filter_traces(
-                [tracemalloc.Filter(False, tracemalloc.__file__)])
-            current, peak = tracemalloc.get_traced_memory()
-            lines = [f'--- wall {time.monotonic() - started:.0f} s: traced {current / 2**20:.2f} MiB '
-                     f'(peak {peak / 2**20:.2f} MiB)']
-            if baseline is None:
-                baseline = snapshot
-            else:
-                for stat in snapshot.compare_to(baseline, 'traceback')[:MEMORY_TRACE_TOP]:
-                    frames = ' <- '.join(f'{f.filename.rsplit("/", 2)[-1]}:{f.lineno}'
-                                         for f in list(stat.traceback)[::-1][:4])  # the allocating frame first
-                    lines.append(f'{stat.size_diff / 1024:+10.1f} KiB {stat.count_diff:+7d} blocks  {frames}')
-            with open(path, 'a', encoding='utf-8') as handle:
-                handle.write('\n'.join(lines) + '\n')
+    baseline = []
+    started = time.monotonic()
 
-    thread = threading.Thread(target=report, name='memory_trace', daemon=True)
+    def report() -> bool:
+        if not tracemalloc.is_tracing():
+            return False  # stopped (a test): the thread ends
+        snapshot = tracemalloc.take_snapshot().filter_traces(
+            [tracemalloc.Filter(False, tracemalloc.__file__)])
+        current, peak = tracemalloc.get_traced_memory()
+        lines = [f'--- wall {time.monotonic() - started:.0f} s: traced {current / 2**20:.2f} MiB '
+                 f'(peak {peak / 2**20:.2f} MiB)']
+        if not baseline:
+            baseline.append(snapshot)
+        else:
+            for stat in snapshot.compare_to(baseline[0], 'traceback')[:MEMORY_TRACE_TOP]:
+                frames = ' <- '.join(f'{f.filename.rsplit("/", 2)[-1]}:{f.lineno}'
+                                     for f in list(stat.traceback)[::-1][:4])  # the allocating frame first
+                lines.append(f'{stat.size_diff / 1024:+10.1f} KiB {stat.count_diff:+7d} blocks  {frames}')
+        with open(path, 'a', encoding='utf-8') as handle:
+            handle.write('\n'.join(lines) + '\n')
+        return True
+
+    return _every(MEMORY_TRACE_PERIOD_S, report, 'memory_trace')
+
+
+def _every(period: float, action: Callable[[], object], name: str) -> threading.Thread:
+    """Start and return a daemon thread calling ``action`` every ``period`` seconds of wall time until it
+    returns False (None and numbers go on)."""
+    def loop() -> None:
+        while True:
+            time.sleep(period)
+            if action() is False:
+                return
+
+    thread = threading.Thread(target=loop, name=name, daemon=True)
     thread.start()
     return thread
 

@@ -44,6 +44,21 @@ def test_linear_leak_growth_and_slope(soak):
     assert row['rss_max_kb'] == 116_200
 
 
+def test_window_growth_tells_a_leak_from_a_working_set_that_comes_and_goes(soak):
+    times = list(range(180, 1810, 10))  # 163 samples: windows of 16
+    replans = lambda t: 136_000 + (24_000 if (t // 10) % 7 == 0 else 0)  # noqa: E731 - a peak every 70 s
+    late = lambda t: 136_000 + (24_000 if t > 900 and (t // 10) % 7 == 0 else 0)  # noqa: E731 - only later
+    leak = lambda t: 136_000 + 10 * (t - 180)  # noqa: E731
+    report = soak.rss_report(_samples(times, {'replans': replans, 'late': late, 'leak': leak}), warmup_s=180.0)
+    assert report['replans']['floor_growth_pct'] == 0.0 and report['replans']['peak_growth_pct'] == 0.0
+    assert report['late']['floor_growth_pct'] == 0.0
+    assert report['late']['peak_growth_pct'] == pytest.approx(100 * 24_000 / 136_000)
+    # the leak: floor t=180 -> t=1650 (first sample of the last 16), peak t=330 -> t=1800
+    assert report['leak']['floor_growth_pct'] == pytest.approx(100 * 14_700 / 136_000)
+    assert report['leak']['peak_growth_pct'] == pytest.approx(100 * 14_700 / 137_500)
+    assert soak.window_growth([1.0] * 5) == {'floor_growth_pct': None, 'peak_growth_pct': None}  # < 2 windows
+
+
 def test_missing_and_short_nodes(soak):
     samples = [{'sim_t': None, 'rss_kb': {'a': 1}}, {'sim_t': 200.0, 'rss_kb': {'a': 10, 'b': 5}},
                {'sim_t': 210.0, 'rss_kb': {'a': 11}}]
