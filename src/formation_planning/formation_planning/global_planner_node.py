@@ -23,8 +23,8 @@ from std_msgs.msg import Header
 
 from formation_planning.core.global_planner import PlanResult, merge_observed, plan_on_map
 from formation_planning.core.grid import GridSpec
-from formation_planning.ros_common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, MAP_QOS, STATE_QOS, WARN_THROTTLE,
-                                           ConfigError, declare, diagnostics_msg, path_msg, risk_from_msg, run)
+from formation_planning.ros_common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, MAP_QOS, STATE_QOS, STATUS_QOS,
+                                           WARN_THROTTLE, ConfigError, declare, diagnostics_msg, path_msg, risk_from_msg, run)
 
 MODES = ('exact', 'fixed', 'stepwise')
 DEFAULT_FOOTPRINT = 0.5  # formation footprint radius for inflation [m] (Pioneer 3-AT circumradius 0.40 + 0.10)
@@ -50,7 +50,7 @@ class GlobalPlannerNode(Node):
         if not (0.0 <= self.footprint < 10.0):
             raise ConfigError(f'parameter footprint_radius must be in [0, 10) m, got {self.footprint}')
         self.path_pub = self.create_publisher(Path, '/planning/global_path', MAP_QOS)  # latched plan
-        self.status_pub = self.create_publisher(MissionStatus, '/mission/status', STATE_QOS)
+        self.status_pub = self.create_publisher(MissionStatus, '/mission/status', STATUS_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.create_subscription(RiskMapMsg, '/planning/risk_map', self.on_risk_map, MAP_QOS)
         self.create_subscription(RiskMapMsg, '/planning/observed_risk_map', self.on_observed_map, MAP_QOS)

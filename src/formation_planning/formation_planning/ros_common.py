@@ -21,7 +21,12 @@ from formation_planning.core.risk_map import occupancy_values
 # Maps and latched plans: a late joiner gets the last one.
 MAP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      history=HistoryPolicy.KEEP_LAST, depth=1)
-# State, local paths, status, requests.
+# The mission status (/mission/status): latched, so a late joiner still learns the plan's threshold and
+# replan count. Volatile, a mission monitor whose subscription matched after the one EXECUTING status
+# of a run without replans never got it (session 12, door_opens with 2 robots: threshold NaN).
+STATUS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                        history=HistoryPolicy.KEEP_LAST, depth=10)
+# State, local paths, local status, requests.
 STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
 # Fused features: best effort accepts both reliable and best-effort publishers; only the newest matters.
 FUSED_QOS = qos_profile_sensor_data

@@ -14,7 +14,7 @@ from formation_localization.core.features import load_map_npz
 from formation_msgs.msg import FeatureObservations, FormationState, MissionStatus, StochasticMap as StochasticMapMsg
 from formation_planning.global_planner_node import GlobalPlannerNode
 from formation_planning.local_planner_node import LocalPlannerNode
-from formation_planning.ros_common import FUSED_QOS, MAP_QOS, STATE_QOS
+from formation_planning.ros_common import FUSED_QOS, MAP_QOS, STATE_QOS, STATUS_QOS
 from formation_planning.risk_map_node import RiskMapNode
 from formation_planning.scenes import segment_lines
 from nav_msgs.msg import Path as PathMsg
@@ -73,6 +73,11 @@ def test_pipeline_and_bad_messages(ros):
         assert np.min(np.hypot(*(xy - door).T)) < 1.0  # Fig. 3c: threshold 0.1 goes through the door
         assert spin_until(ex, lambda: any(s.state == MissionStatus.EXECUTING for s in got['status']))
         assert [s for s in got['status'] if s.state == MissionStatus.EXECUTING][-1].risk_threshold == 0.1
+        # The status is latched: a subscriber that joins after the plan still gets it (the mission monitor).
+        late = []
+        probe.create_subscription(MissionStatus, '/mission/status', late.append, STATUS_QOS)
+        assert spin_until(ex, lambda: any(s.state == MissionStatus.EXECUTING and s.risk_threshold == 0.1
+                                          for s in late))
         # Local planner: a malformed state is rejected; a good state + fused view gives a local path.
         state_pub = probe.create_publisher(FormationState, '/formation/state', STATE_QOS)
         fused_pub = probe.create_publisher(FeatureObservations, '/formation/fused_features', FUSED_QOS)

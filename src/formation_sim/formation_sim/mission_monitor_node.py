@@ -49,6 +49,8 @@ from formation_sim.paths import resolve_world_path
 STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# = formation_planning STATUS_QOS: the global planner's latched status (its last 10).
+STATUS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SENSOR_QOS = qos_profile_sensor_data
 TRUTH_BUFFER = 200            # ground-truth poses kept per robot (10 s at 20 Hz)
 PENDING_STATES = 50           # states waiting for ground truth to cover their stamp
@@ -218,7 +220,7 @@ class MissionMonitor(Node):
         for robot in self.robot_ids:
             self.create_subscription(FeatureObservations, f'/{robot}/observations', self.on_observations, SENSOR_QOS)
         self.create_subscription(UInt32, '/sim/collisions', self.on_collisions, LATCHED_QOS)
-        self.create_subscription(MissionStatus, '/mission/status', self.on_status, STATE_QOS)
+        self.create_subscription(MissionStatus, '/mission/status', self.on_status, STATUS_QOS)
         self.create_subscription(MissionStatus, '/planning/local_status', self.on_local_status, STATE_QOS)
         self.create_subscription(Path, '/planning/global_path', self.on_global_path, LATCHED_QOS)
         self.create_subscription(Path, '/planning/local_path', self.on_local_path, STATE_QOS)
