@@ -12,7 +12,8 @@ every ~10 s of wall time reads VmRSS from /proc/<pid>/status of each node proces
 node the RSS after the warm-up (median of the first 3 samples at sim time >= warm-up), at the end
 (median of the last 3 samples while the mission still ran), the growth in % (goal: < 5 %), the
 growth of the floor and of the peak RSS from the first to the last tenth of the samples (window_growth:
-tells a leak from a working set that comes and goes) and the least-squares slope after the warm-up, plus from summary.json the leader cycle p99, messages
+tells a leak from a working set that comes and goes) and the least-squares slope after the warm-up,
+plus from summary.json the leader cycle p99, messages
 dropped, laps, distance travelled and collisions. Writes <results-dir>/loop_250m/soak.json and
 prints a Markdown table. Exit 0 if the mission ran to its duration and every node's growth is
 below the goal, 1 otherwise (the table is printed either way).

@@ -157,8 +157,8 @@ def checked_path(node: Node, msg: Any, counters: dict) -> np.ndarray | None:
     xy = path_xy(msg)
     if xy is None:
         counters['paths_rejected'] += 1
-        node.get_logger().warn(f'path rejected (frame "{msg.header.frame_id}", or points non-finite or beyond {MAX_PATH_COORD:g} m)',
-                               throttle_duration_sec=WARN_THROTTLE)
+        node.get_logger().warn(f'path rejected (frame "{msg.header.frame_id}", or points non-finite or '
+                               f'beyond {MAX_PATH_COORD:g} m)', throttle_duration_sec=WARN_THROTTLE)
     return xy
 
 

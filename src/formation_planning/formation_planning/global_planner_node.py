@@ -24,7 +24,8 @@ from std_msgs.msg import Header
 from formation_planning.core.global_planner import PlanResult, merge_observed, plan_on_map
 from formation_planning.core.grid import GridSpec
 from formation_planning.ros_common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, MAP_QOS, STATE_QOS, STATUS_QOS,
-                                           WARN_THROTTLE, ConfigError, declare, diagnostics_msg, path_msg, risk_from_msg, run)
+                                           WARN_THROTTLE, ConfigError, declare, diagnostics_msg, path_msg,
+                                           risk_from_msg, run)
 
 MODES = ('exact', 'fixed', 'stepwise')
 DEFAULT_FOOTPRINT = 0.5  # formation footprint radius for inflation [m] (Pioneer 3-AT circumradius 0.40 + 0.10)
