@@ -81,3 +81,14 @@ def test_formation_turns_back_through_a_door_behind_it(leader_x):
     assert m['min_robot_distance'] > 2 * ROBOT_RADIUS + 0.1
     assert m['all_through_door_at'] < 60.0
     assert m['reached']
+
+
+def test_the_formation_turns_round_in_a_3m_corridor():
+    """Route behind the formation (door_safe, loop_250m): with bare teammate discs in the guards the
+    followers pass the turned leader (measured: goal, 0 guard stops, min robot distance ~0.9 m).
+    With the discs widened by 0.05 or 0.1 m, as the nodes' 2 sigma widens them, it deadlocks
+    (run_corridor_turn_round(0.1): the leader stops at x = 3.9 for good; README, "The whole mission")."""
+    m = sc.run_corridor_turn_round(teammate_margin=0.0)
+    assert m['reached'] and m['leader_x_at_30s'] < 0.0
+    assert m['min_robot_distance'] > 2 * ROBOT_RADIUS and m['min_clearance'] > 0.0
+

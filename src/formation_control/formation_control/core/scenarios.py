@@ -143,3 +143,25 @@ def run_turn_back(leader_x: float = 10.5, duration: float = 90.0) -> dict:
     north = np.all(result.poses[:, :, 1] > 1.5 + 0.4, axis=1)  # every disc through the door
     return {**_metrics(result), 'all_through_door_at': float(result.t[np.argmax(north)]) if np.any(north)
             else float('inf'), 'result': result}
+
+
+def run_corridor_turn_round(teammate_margin: float = 0.0, duration: float = 120.0) -> dict:
+    """The route behind the formation in a 3 m corridor (door_safe, loop_250m); return metrics.
+
+    The 1.65 m triangle (the missions' spacing) stands with its leader at (5, 0) heading east in a
+    corridor |y| < 1.5 closed at x = 15; the path runs west to (-20, 0), so the leader turns on the spot
+    and its followers must pass it. teammate_margin widens every guard's teammate discs
+    (simulate_formation). Metrics as _metrics plus the leader's x at 30 s.
+    """
+    formation = Formation.regular(3, 1.65)
+    poses = np.zeros((3, 3))
+    poses[:, :2] = formation.offsets + [5.0, 0.0]
+    walls = np.concatenate([wall_points(-25.0, 1.5, 15.0, 1.5), wall_points(-25.0, -1.5, 15.0, -1.5),
+                            wall_points(15.0, -1.5, 15.0, 1.5)])
+    # The missions' corridor parameters (formation_sim config/scenarios/loop_250m.yaml).
+    params = SpringDamperParams(v_reverse_max=0.0, influence_radius=0.27, k_repulsion=1.0)
+    result = simulate_formation(formation, poses, np.array([[5.0, 0.0], [-20.0, 0.0]]), duration,
+                                obstacles=lambda t: walls, params=params, sensor_range=8.0,
+                                teammate_margin=teammate_margin)
+    at_30 = min(int(round(30.0 / 0.1)), len(result.t)) - 1
+    return {**_metrics(result), 'leader_x_at_30s': float(result.poses[at_30, 0, 0]), 'result': result}

@@ -65,7 +65,7 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
                        leader_params: LeaderParams = LeaderParams(),
                        guard: GuardParams = GuardParams(rear_visible=True),  # ideal full-circle scans
                        sensor_range: float = 4.0, moving_lag: int = 4, frame_chord: float = 1.0,
-                       teammates_in_guard: bool = True,
+                       teammates_in_guard: bool = True, teammate_margin: float = 0.0,
                        recovery: RecoveryParams = RecoveryParams()) -> SimulationResult:
     """Simulate the closed loop for ``duration`` [s]; path None keeps the leader still.
 
@@ -73,8 +73,9 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
     its scan ``moving_lag`` steps earlier (moving_points). The followers'
     slots are in the formation frame (TrailFrame, chord ``frame_chord``);
     with teammates_in_guard every robot's guard also sees its teammates'
-    footprint discs, as the nodes' guards do (from the formation state). Each follower has the
-    follower node's stuck monitor (core.recovery).
+    footprint discs, as the nodes' guards do (from the formation state), each widened by
+    ``teammate_margin`` [m] (the nodes widen it by 2 sigma of the teammate's relative position,
+    safety.teammate_sigma). Each follower has the follower node's stuck monitor (core.recovery).
     """
     poses = np.array(initial_poses, dtype=float)
     n = poses.shape[0]
@@ -115,7 +116,7 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
             if not teammates_in_guard or n < 2:
                 return scans[i]
             mates = se2.relative(poses[i], np.delete(poses, i, axis=0))[:, :2]
-            return np.concatenate([scans[i], disc_outline(mates, np.full(n - 1, guard.robot_radius))])
+            return np.concatenate([scans[i], disc_outline(mates, np.full(n - 1, guard.robot_radius + teammate_margin))])
         del history[:-moving_lag]
         if path is not None and not reached:
             v, w, reached, c, virtual[0] = leader_step(path, poses[0], err, scans[0], cmds[0], virtual[0], dt,
