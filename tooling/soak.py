@@ -178,7 +178,7 @@ def table(report: dict[str, dict]) -> str:
     for node, r in report.items():
         s = '–' if r['slope_kb_per_min'] is None else f"{r['slope_kb_per_min']:+.1f}"
         lines.append(f"| {node} | {fmt_kb(r['rss_warm_kb'])} | {fmt_kb(r['rss_end_kb'])} | {pct(r['growth_pct'])} "
-                     f"| {pct(r.get('floor_growth_pct'))} / {pct(r.get('peak_growth_pct'))} | {s} | {r['samples']} |")
+                     f"| {pct(r['floor_growth_pct'])} / {pct(r['peak_growth_pct'])} | {s} | {r['samples']} |")
     return '\n'.join(lines)
 
 

@@ -14,6 +14,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from formation_control.node_runtime import ConfigError, run_node as run  # noqa: F401 - re-exported
 from formation_control.ros_common import path_msg, yaw_quaternion  # noqa: F401 - re-exported (one Path builder)
+from formation_localization.core.validation import MAX_ABS
 from formation_planning.core.grid import GridSpec
 from formation_planning.core.risk_map import occupancy_values
 
@@ -39,9 +40,8 @@ def declare(node: Node, name: str, default: Any, description: str) -> Any:
     return node.declare_parameter(name, default, ParameterDescriptor(description=description)).value
 
 
-# A risk map's grid: cells of 1 mm to 100 m, origin within 1000 km (formation_localization's MAX_ABS).
+# A risk map's grid: cells of 1 mm to 100 m, origin within MAX_ABS (1000 km, the localization's bound).
 MIN_RESOLUTION, MAX_RESOLUTION = 1e-3, 1e2  # [m]
-MAX_COORD = 1e6  # [m]
 
 
 def grid_from_info(info: MapMetaData) -> GridSpec:
@@ -88,8 +88,8 @@ def risk_from_msg(msg: RiskMapMsg, allow_nan: bool = False) -> tuple[np.ndarray,
     # The observed map is pooled by prior / observed resolution: 1e-300 m asked for 1e299-cell blocks.
     if not MIN_RESOLUTION <= grid.resolution <= MAX_RESOLUTION:
         raise ValueError(f'risk map resolution {grid.resolution:g} m outside [{MIN_RESOLUTION:g}, {MAX_RESOLUTION:g}]')
-    if not max(abs(grid.origin_x), abs(grid.origin_y)) <= MAX_COORD:  # NaN fails too
-        raise ValueError(f'risk map origin ({grid.origin_x:g}, {grid.origin_y:g}) beyond {MAX_COORD:g} m')
+    if not max(abs(grid.origin_x), abs(grid.origin_y)) <= MAX_ABS:  # NaN fails too
+        raise ValueError(f'risk map origin ({grid.origin_x:g}, {grid.origin_y:g}) beyond {MAX_ABS:g} m')
     risk = np.asarray(msg.risk, dtype=float)
     if risk.size != grid.cells:
         raise ValueError(f'risk map has {risk.size} cells, info says {grid.cells}')

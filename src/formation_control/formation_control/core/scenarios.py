@@ -163,5 +163,5 @@ def run_corridor_turn_round(teammate_margin: float = 0.0, duration: float = 120.
     result = simulate_formation(formation, poses, np.array([[5.0, 0.0], [-20.0, 0.0]]), duration,
                                 obstacles=lambda t: walls, params=params, sensor_range=8.0,
                                 teammate_margin=teammate_margin)
-    at_30 = min(int(round(30.0 / 0.1)), len(result.t)) - 1
+    at_30 = min(int(np.searchsorted(result.t, 30.0 - 1e-9)), len(result.t) - 1)
     return {**_metrics(result), 'leader_x_at_30s': float(result.poses[at_30, 0, 0]), 'result': result}
