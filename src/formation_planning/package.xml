@@ -18,6 +18,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>formation_localization</exec_depend>
+  <exec_depend>formation_control</exec_depend>  <!-- ros_common: run_node, path_msg -->
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- figures script only -->

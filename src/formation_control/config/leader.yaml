@@ -30,6 +30,12 @@
     stretch_halt: 3.0           # shape error beyond which the leader waits [m]
     turn_in_place: 1.2          # carrot bearing beyond which the leader turns in place [rad]
     b_track: 2.0                # damper towards the pursuit velocity [N s/m]
+    # Passing teammates ahead (turning round in a corridor: leader_strategy.pass_force)
+    pass_gain: 3.0              # sideways push per metre of missing lateral room [N/m]; 0 = off
+    pass_margin: 0.1            # lateral room kept beyond the guard's need [m]
+    pass_window: 2.0            # teammates up to this far ahead count [m]
+    pass_wait: 4.0              # the leader standing this long sidesteps [s]
+    pass_hold: 8.0              # ... for this long [s]
     # Obstacle repulsion and limits (same model as the followers)
     k_repulsion: 0.4
     influence_radius: 0.6

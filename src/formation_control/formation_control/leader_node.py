@@ -24,7 +24,7 @@ from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
 from formation_control.core.give_way import path_ahead, resample
-from formation_control.core.leader_strategy import LeaderParams, carrot_point, leader_step
+from formation_control.core.leader_strategy import LeaderParams, carrot_point, leader_step, passing_monitor
 from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command,
                                            integrate_commands, pose_at_stamp, scan_geometry_ok, scan_to_points,
                                            teammate_sigma, without_teammates)
@@ -74,6 +74,15 @@ class LeaderNode(Node):
             'turn_in_place': declare(self, 'turn_in_place', defaults.turn_in_place,
                                      'carrot bearing beyond which the leader turns in place [rad]'),
             'b_track': declare(self, 'b_track', defaults.b_track, 'pursuit velocity damper [N s/m]'),
+            'pass_gain': declare(self, 'pass_gain', defaults.pass_gain,
+                                 'sideways push per metre a teammate ahead is too near the path [N/m] (0: off)'),
+            'pass_margin': declare(self, 'pass_margin', defaults.pass_margin,
+                                   'lateral room kept beyond what the guard needs to pass a teammate [m]'),
+            'pass_window': declare(self, 'pass_window', defaults.pass_window,
+                                   'teammates up to this far ahead along the path are passed [m]'),
+            'pass_wait': declare(self, 'pass_wait', defaults.pass_wait,
+                                 'the leader standing this long sidesteps teammates ahead [s]'),
+            'pass_hold': declare(self, 'pass_hold', defaults.pass_hold, '... for this long [s]'),
         }
         path_topic = str(declare(self, 'path_topic', '/planning/local_path', 'path to follow (map frame)'))
         goal_topic = str(declare(self, 'goal_topic', '/planning/global_path',
@@ -117,7 +126,8 @@ class LeaderNode(Node):
             'paths_received', 'paths_rejected', 'states_received', 'states_accepted', 'rejected_malformed',
             'rejected_nonfinite', 'rejected_covariance_not_spd', 'rejected_missing_robot_id', 'stopped_missing',
             'stopped_stale', 'stopped_rejected', 'stopped_scan', 'stopped_no_path', 'commands', 'clamped',
-            'guard_slow', 'guard_stop', 'goals_reached', 'scans_rejected')}
+            'guard_slow', 'guard_stop', 'goals_reached', 'scans_rejected', 'pass_ticks')}
+        self._passing = passing_monitor(self._leader)  # when the leader sidesteps teammates (pass_force)
 
         self._cmd_pub = self.create_publisher(Twist, cmd_topic or f'/{self._robot_id}/cmd_vel', COMMAND_QOS)
         self._status_pub = self.create_publisher(MissionStatus, status_topic, STATE_QOS)
@@ -214,6 +224,7 @@ class LeaderNode(Node):
         self._cmd[:] = 0.0
         self._cmd_hist.append((self._now(), 0.0, 0.0))
         self._u[:] = 0.0
+        self._passing.reset()  # stopped on purpose: not standing in front of a teammate
         self._cmd_pub.publish(twist(0.0, 0.0))
         if reason != 'no_path':
             self.get_logger().warn(f'leader stopped: {detail}', throttle_duration_sec=WARN_THROTTLE)
@@ -266,9 +277,13 @@ class LeaderNode(Node):
         pts3[:, :2] = points
         moving = self._memory.update(now, se2.compose(state.poses[0], pts3)[:, :2], moving,
                                      np.hypot(points[:, 0], points[:, 1]))
+        # Standing for pass_wait: sidestep teammates ahead until the guard's band clears them (pass_force).
+        passing = self._passing.update(now, float(self._cmd[0]))  # the last command sent (guard included)
+        self._counters['pass_ticks'] += int(passing)
+        mate_need = self._guard.robot_radius + self._guard.side_margin + mate_radius
         v, w, reached, clamped, self._u = leader_step(self._path, state.poses[0], self._shape_err, points,
-                                                      self._cmd, self._u, self._dt, self._leader,
-                                                      self._params, moving)
+                                                      self._cmd, self._u, self._dt, self._leader, self._params,
+                                                      moving, state.poses[1:, :2] if passing else None, mate_need)
         v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard)
         v_safe = float(np.clip(v, -self._params.v_reverse_max, self._params.v_max))
         w_safe = float(np.clip(w, -self._params.omega_max, self._params.omega_max))

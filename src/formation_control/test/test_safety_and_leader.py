@@ -243,3 +243,30 @@ def test_pose_at_stamp_interpolates_inside_and_integrates_the_commands_past_the_
     np.testing.assert_allclose(pose_at_stamp(history, 11.5, fallback, straight), fallback)  # beyond 1 s ahead
     np.testing.assert_allclose(pose_at_stamp(history, 10.45, None, []), [0.0, 0.0, 0.25])  # no command: standing
     assert pose_at_stamp(deque(), 10.0, None, straight) is None
+
+
+def test_pass_force_pushes_the_leader_off_a_teammate_beside_its_way():
+    """Known answers of leader_strategy.pass_force: heading +x, a teammate 0.5 m ahead and 0.8 m to the
+    left, the guard needing 1.0 m: 0.3 m missing with the 0.1 m margin -> 3 N/m x 0.3 m to the right."""
+    p = ls.LeaderParams(pass_gain=3.0, pass_margin=0.1, pass_window=2.0)
+    east = np.array([1.0, 0.0])
+    force = ls.pass_force(np.zeros(2), east, np.array([[0.5, 0.8]]), np.array([1.0]), p, 0.4)
+    assert force == pytest.approx([0.0, -0.9])
+    mirrored = ls.pass_force(np.zeros(2), east, np.array([[0.5, -0.8]]), np.array([1.0]), p, 0.4)
+    assert mirrored == pytest.approx([0.0, 0.9])
+    # None for a teammate on the line (it gives way itself), behind, beyond the window, far enough
+    # aside, or with the gain off; two mirrored teammates cancel.
+    for mate, params in (([1.0, 0.2], p), ([-0.6, 0.8], p), ([2.5, 0.8], p), ([0.5, 1.2], p),
+                         ([0.5, 0.8], ls.LeaderParams(pass_gain=0.0))):
+        assert np.all(ls.pass_force(np.zeros(2), east, np.array([mate]), np.array([1.0]), params, 0.4) == 0.0)
+    both = ls.pass_force(np.zeros(2), east, np.array([[0.5, 0.8], [0.5, -0.8]]), np.array([1.0, 1.0]), p, 0.4)
+    assert both == pytest.approx([0.0, 0.0])
+
+
+def test_the_leader_passes_only_after_standing_for_pass_wait():
+    monitor = ls.passing_monitor(ls.LeaderParams(pass_wait=4.0, pass_hold=8.0))
+    assert not any(monitor.update(0.1 * k, 0.3) for k in range(50))          # driving
+    standing = [monitor.update(5.0 + 0.1 * k, 0.0) for k in range(60)]       # standing from t = 5 s
+    assert not any(standing[:40]) and all(standing[40:])                     # passes from t = 9 s
+    with pytest.raises(ValueError, match='pass_wait'):
+        ls.LeaderParams(pass_wait=0.0).validate()

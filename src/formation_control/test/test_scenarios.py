@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from formation_control.core import scenarios as sc
+from formation_control.core.leader_strategy import LeaderParams
 
 ROBOT_RADIUS = 0.4  # [m], the sim's collision disc too
 
@@ -83,12 +84,21 @@ def test_formation_turns_back_through_a_door_behind_it(leader_x):
     assert m['reached']
 
 
-def test_the_formation_turns_round_in_a_3m_corridor():
-    """Route behind the formation (door_safe, loop_250m): with bare teammate discs in the guards the
-    followers pass the turned leader (measured: goal, 0 guard stops, min robot distance ~0.9 m).
-    With the discs widened by 0.05 or 0.1 m, as the nodes' 2 sigma widens them, it deadlocks
-    (run_corridor_turn_round(0.1): the leader stops at x = 3.9 for good; README, "The whole mission")."""
-    m = sc.run_corridor_turn_round(teammate_margin=0.0)
-    assert m['reached'] and m['leader_x_at_30s'] < 0.0
+@pytest.mark.parametrize('margin', [0.0, 0.1])
+def test_the_formation_turns_round_in_a_3m_corridor(margin):
+    """Route behind the formation (door_safe, loop_250m): the followers stand beside the turned leader's
+    way, one of them against the wall; the leader sidesteps them (leader_strategy.pass_force) with bare
+    teammate discs in the guards and with discs widened by 0.1 m, as the nodes' 2 sigma widens them.
+    Measured: goal within 120 s both times, leader at x = -2.4 / 2.1 at 30 s, robots >= 0.97 m apart."""
+    m = sc.run_corridor_turn_round(teammate_margin=margin)
+    assert m['reached'] and m['leader_x_at_30s'] < 4.0
     assert m['min_robot_distance'] > 2 * ROBOT_RADIUS and m['min_clearance'] > 0.0
+
+
+def test_without_the_pass_force_the_turn_round_deadlocks():
+    """The counter-case that shows what pass_force does: with it off and the discs widened by 0.1 m the
+    leader stands at x = 3.9 for good, a follower 0.93 m beside it (as the missions did, README)."""
+    m = sc.run_corridor_turn_round(teammate_margin=0.1, duration=40.0,
+                                   leader_params=LeaderParams(pass_gain=0.0))
+    assert not m['reached'] and m['leader_x_at_30s'] > 3.5 and m['guard_stops'] > 100
 

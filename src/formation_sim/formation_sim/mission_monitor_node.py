@@ -533,8 +533,14 @@ class MissionMonitor(Node):
         leader_path = np.array(self.trajectories[self.robot_ids[0]]).reshape(-1, 2)
         open_doors = {d.name: True for d in self.world.doors}  # doors that open must not count as walls
         segments = self.world.static_segments(math.inf, open_doors)
-        clear = [evaluation.min_clearance(np.array(self.trajectories[r]).reshape(-1, 2), segments, ROBOT_RADIUS)
-                 for r in self.robot_ids if self.trajectories[r]]
+        clear, closest = [], None  # closest: where a robot's disc came nearest a wall
+        for r in self.robot_ids:
+            track = np.array(self.trajectories[r]).reshape(-1, 2)
+            gap, k = evaluation.closest_approach(track, segments, ROBOT_RADIUS)
+            if k >= 0:
+                clear.append(gap)
+                if gap <= min(clear):
+                    closest = {'robot': r, 'x_m': float(track[k, 0]), 'y_m': float(track[k, 1])}
         seen = sorted(self.scan_stamps)
         settled = [s for s in seen if s < (seen[-1] - 1.0)] if seen else []  # the last second may be in flight
         dropped = sum(1 for s in settled if s not in self.state_stamps and s >= min(self.state_stamps, default=0))
@@ -544,7 +550,7 @@ class MissionMonitor(Node):
             'scenario': self.scenario, 'world': self.world.name, 'robots': len(self.robot_ids),
             'goal_reached': self.outcome == 'goal_reached', 'outcome': self.outcome,
             'collisions': self.collisions, 'collision_events': self.collision_events,
-            'min_clearance_m': float(min(clear)) if clear else None,
+            'min_clearance_m': float(min(clear)) if clear else None, 'min_clearance_at': closest,
             'mission_time_s': self.end_time or self.now_s(), 'wall_time_s': time.monotonic() - self.wall_start,
             'path_length_m': evaluation.path_length(leader_path), 'replans': self.replans,
             'replan_points': self.replan_points,

@@ -72,6 +72,9 @@ def test_distances_length_and_clearance():
     assert evaluation.path_length(np.array([[0, 0], [3, 4], [3, 5]])) == pytest.approx(6.0)
     assert evaluation.path_length(np.zeros((1, 2))) == 0.0
     assert evaluation.min_clearance(np.zeros((0, 2)), segments, 0.4) == math.inf
+    gap, k = evaluation.closest_approach(points, segments, 0.4)
+    assert k == 2 and gap == pytest.approx(0.1)
+    assert evaluation.closest_approach(np.zeros((0, 2)), segments, 0.4) == (math.inf, -1)
 
 
 def test_contact_gaps_name_the_wall_and_the_pair_in_contact():

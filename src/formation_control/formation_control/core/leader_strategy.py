@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation_control.core import se2
+from formation_control.core.recovery import RecoveryParams, StuckMonitor
 from formation_control.core.spring_damper import (SpringDamperParams, force_to_unicycle, path_repulsion,
                                                   saturate_command)
 
@@ -33,12 +34,23 @@ class LeaderParams:
     stretch_halt: float = 3.0        # shape error beyond which the leader waits [m]
     turn_in_place: float = 1.2       # carrot bearing beyond which the leader turns in place [rad]
     b_track: float = 2.0             # damper pulling the leader's virtual velocity to the pursuit velocity [N s/m]
+    pass_gain: float = 3.0           # sideways push per metre a teammate ahead is too near the path [N/m]; 0 = off
+    pass_margin: float = 0.1         # lateral room kept beyond what the guard needs to pass a teammate [m]
+    pass_window: float = 2.0         # teammates up to this far ahead along the path count [m]
+    pass_wait: float = 4.0           # the leader standing this long passes teammates (core.recovery) [s]
+    pass_hold: float = 8.0           # ... for this long [s]
 
     def validate(self) -> None:
         """Raise ValueError naming the first inconsistent parameter."""
         for name in ('lookahead', 'v_nominal', 'goal_tolerance', 'turn_in_place', 'b_track'):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f'{name} must be > 0, got {getattr(self, name)}')
+        if not (np.isfinite(self.pass_wait) and self.pass_wait > 0.0):
+            raise ValueError(f'pass_wait must be > 0, got {self.pass_wait}')
+        for name in ('pass_gain', 'pass_margin', 'pass_window', 'pass_hold'):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ValueError(f'{name} must be finite and >= 0, got {value}')
         if not 0.0 <= self.stretch_start < self.stretch_stop <= self.stretch_halt:
             raise ValueError('need 0 <= stretch_start < stretch_stop <= stretch_halt')
         if not 0.0 <= self.stretch_min_factor <= 1.0:
@@ -102,9 +114,51 @@ def pure_pursuit(path: np.ndarray, pose: np.ndarray, shape_err: float, params: L
     return float(v), float(omega), False, seg
 
 
+def pass_force(position: np.ndarray, path_dir: np.ndarray, mates: np.ndarray, need: np.ndarray,
+               params: LeaderParams, beside: float) -> np.ndarray:
+    """Return the sideways force (2,) [N, map] that takes the leader past teammates ahead (beyond the paper).
+
+    Turning round in a corridor (door_safe, loop_250m) the leader has to drive past its followers.
+    Its guard stops it while a teammate's disc (radius + 2 sigma, safety.teammate_sigma) reaches into
+    its swept band, i.e. while the teammate's lateral distance from the leader's line of travel is
+    below ``need`` (m,) [m]: band half-width + disc radius. A follower squeezed against the wall
+    cannot make that room; the leader, on the corridor's centre line, can. So every teammate
+    (mates (m,2), map) between ``beside`` [m] behind and ``pass_window`` ahead along ``path_dir``
+    (unit, map) pushes the leader sideways, away from it, pass_gain x the lateral room missing
+    (need + pass_margin - |lateral|). Only teammates beside the line, |lateral| >= ``beside`` [m]:
+    one standing on it (a follower in the door the leader turns back to, door_opens) has to give
+    way itself (core.give_way), and pushing the leader off would only turn it from its door.
+    Teammates on both sides cancel: the followers must move. Without it, the core simulation
+    (scenarios.run_corridor_turn_round with the nodes' 2 sigma) and the missions stood for good,
+    0.9 m from a follower. Callers apply it only once the leader has stood for pass_wait
+    (passing_monitor): acting at once, it also pushed the leader off its turn into the door_opens
+    door past a follower there, and the leader drove loops in the south corridor (goal at 106 and
+    115 s instead of 86.5 s, formation_sim).
+    """
+    mates = np.asarray(mates, dtype=float).reshape(-1, 2)
+    if mates.shape[0] == 0 or params.pass_gain <= 0.0:
+        return np.zeros(2)
+    normal = np.array([-path_dir[1], path_dir[0]])  # left of the direction of travel
+    rel = mates - np.asarray(position, dtype=float)[:2]
+    along, lateral = rel @ path_dir, rel @ normal
+    missing = np.asarray(need, dtype=float).reshape(-1) + params.pass_margin - np.abs(lateral)
+    acting = ((along > -beside) & (along < params.pass_window) & (np.abs(lateral) >= beside) & (missing > 0.0)
+              & np.isfinite(missing))
+    if not np.any(acting):
+        return np.zeros(2)
+    away = -np.sign(lateral[acting])
+    return params.pass_gain * float(np.sum(away * missing[acting])) * normal
+
+
+def passing_monitor(params: LeaderParams) -> StuckMonitor:
+    """Return the monitor (core.recovery, fed the leader's guarded commands) that says when pass_force acts."""
+    return StuckMonitor(RecoveryParams(wait=params.pass_wait, hold=params.pass_hold))
+
+
 def leader_step(path: np.ndarray, pose: np.ndarray, shape_err: float, scan_points: np.ndarray,
                 previous: np.ndarray, virtual_velocity: np.ndarray, dt: float, params: LeaderParams,
-                sd_params: SpringDamperParams, moving: np.ndarray | None = None
+                sd_params: SpringDamperParams, moving: np.ndarray | None = None,
+                mates: np.ndarray | None = None, mate_need: np.ndarray | None = None
                 ) -> tuple[float, float, bool, bool, np.ndarray]:
     """Return (v, omega, reached, clamped, u): the leader's command (paper Algorithm 1, LeaderNavigationStrategy).
 
@@ -112,8 +166,10 @@ def leader_step(path: np.ndarray, pose: np.ndarray, shape_err: float, scan_point
     the leader's virtual mass tracks u* = v·unit(carrot - p) through a damper
     (b_track) and is pushed by the obstacle repulsion of its own scan
     (k,2, robot frame), so it yields to people like the followers do; the
-    same force -> (v, omega) conversion and limits as the followers. At the
-    goal it stops (zero command, rate-limited). The guard is applied by the caller.
+    same force -> (v, omega) conversion and limits as the followers. mates (m,2, map) and
+    mate_need (m,) [m]: the teammates and the lateral distance at which the guard lets the leader
+    pass each (pass_force). At the goal it stops (zero command, rate-limited). The guard is applied
+    by the caller.
     """
     path = np.asarray(path, dtype=float).reshape(-1, 2)
     v_pp, omega_pp, reached, _ = pure_pursuit(path, pose, shape_err, params)
@@ -133,6 +189,8 @@ def leader_step(path: np.ndarray, pose: np.ndarray, shape_err: float, scan_point
     # front of the door, its virtual velocity pointing anywhere (door_opens, formation_sim).
     rep_world = path_repulsion(scan_points, pose, path_dir, sd_params, moving)
     force = params.b_track * (u_target - u) + rep_world
+    if mates is not None and mate_need is not None:
+        force = force + pass_force(pose[:2], path_dir, mates, mate_need, params, sd_params.robot_radius)
     carrot_heading = float(np.arctan2(to_carrot[1], to_carrot[0]))
     v, omega, clamped, u = force_to_unicycle(force, pose, u, previous, dt, sd_params, rest_heading=carrot_heading)
     return v, omega, False, clamped, u

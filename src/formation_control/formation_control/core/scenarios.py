@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from formation_control.core.leader_strategy import LeaderParams
 from formation_control.core.simulation import (SimulationResult, disc_points, settling_time,
                                                simulate_formation, wall_points)
 from formation_control.core.spring_damper import Formation, SpringDamperParams
@@ -145,13 +146,15 @@ def run_turn_back(leader_x: float = 10.5, duration: float = 90.0) -> dict:
             else float('inf'), 'result': result}
 
 
-def run_corridor_turn_round(teammate_margin: float = 0.0, duration: float = 120.0) -> dict:
+def run_corridor_turn_round(teammate_margin: float = 0.0, duration: float = 120.0,
+                            leader_params: LeaderParams = LeaderParams()) -> dict:
     """The route behind the formation in a 3 m corridor (door_safe, loop_250m); return metrics.
 
     The 1.65 m triangle (the missions' spacing) stands with its leader at (5, 0) heading east in a
     corridor |y| < 1.5 closed at x = 15; the path runs west to (-20, 0), so the leader turns on the spot
     and its followers must pass it. teammate_margin widens every guard's teammate discs
-    (simulate_formation). Metrics as _metrics plus the leader's x at 30 s.
+    (simulate_formation); the leader sidesteps them with leader_params' pass_force. Metrics as
+    _metrics plus the leader's x at 30 s.
     """
     formation = Formation.regular(3, 1.65)
     poses = np.zeros((3, 3))
@@ -162,6 +165,6 @@ def run_corridor_turn_round(teammate_margin: float = 0.0, duration: float = 120.
     params = SpringDamperParams(v_reverse_max=0.0, influence_radius=0.27, k_repulsion=1.0)
     result = simulate_formation(formation, poses, np.array([[5.0, 0.0], [-20.0, 0.0]]), duration,
                                 obstacles=lambda t: walls, params=params, sensor_range=8.0,
-                                teammate_margin=teammate_margin)
+                                teammate_margin=teammate_margin, leader_params=leader_params)
     at_30 = min(int(np.searchsorted(result.t, 30.0 - 1e-9)), len(result.t) - 1)
     return {**_metrics(result), 'leader_x_at_30s': float(result.poses[at_30, 0, 0]), 'result': result}

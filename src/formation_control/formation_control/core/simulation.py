@@ -16,7 +16,7 @@ import numpy as np
 from formation_control.core import se2
 from formation_control.core.formation_frame import TRACK_MARGIN, TrailFrame
 from formation_control.core.formation_model import unicycle_increment
-from formation_control.core.leader_strategy import LeaderParams, leader_step
+from formation_control.core.leader_strategy import LeaderParams, leader_step, passing_monitor
 from formation_control.core.recovery import RecoveryParams, StuckMonitor
 from formation_control.core.safety import GuardParams, disc_outline, guard_command
 from formation_control.core.spring_damper import (Formation, SpringDamperParams, admissible_shape_error,
@@ -75,7 +75,8 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
     with teammates_in_guard every robot's guard also sees its teammates'
     footprint discs, as the nodes' guards do (from the formation state), each widened by
     ``teammate_margin`` [m] (the nodes widen it by 2 sigma of the teammate's relative position,
-    safety.teammate_sigma). Each follower has the follower node's stuck monitor (core.recovery).
+    safety.teammate_sigma). Each follower has the follower node's stuck monitor (core.recovery), the leader
+    the leader node's passing monitor (leader_strategy.pass_force).
     """
     poses = np.array(initial_poses, dtype=float)
     n = poses.shape[0]
@@ -92,6 +93,7 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
     trail = TrailFrame(frame_chord, keep=(n - 1) * spacing + TRACK_MARGIN)
     frame = trail.update(poses[0])
     stuck = [StuckMonitor(recovery) for _ in range(n)]
+    passer = passing_monitor(leader_params)  # when the leader sidesteps teammates (pass_force)
     for k in range(steps):
         t = k * dt
         pts = obstacles(t) if obstacles is not None else np.zeros((0, 2))
@@ -119,8 +121,12 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
             return np.concatenate([scans[i], disc_outline(mates, np.full(n - 1, guard.robot_radius + teammate_margin))])
         del history[:-moving_lag]
         if path is not None and not reached:
+            # The guard passes a teammate whose disc stays out of its band: the lateral distance it needs.
+            need = np.full(n - 1, guard.robot_radius + guard.side_margin + guard.robot_radius + teammate_margin)
+            passing = teammates_in_guard and passer.update(t, cmds[0, 0])
             v, w, reached, c, virtual[0] = leader_step(path, poses[0], err, scans[0], cmds[0], virtual[0], dt,
-                                                       leader_params, params, moving[0])
+                                                       leader_params, params, moving[0],
+                                                       poses[1:, :2] if passing else None, need)
         else:
             v, w, c = saturate_command(0.0, 0.0, cmds[0], dt, params)
         clamped += c

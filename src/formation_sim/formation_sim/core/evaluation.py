@@ -95,10 +95,20 @@ def points_to_segments_distance(points: np.ndarray, segments: np.ndarray) -> np.
 
 def min_clearance(points: np.ndarray, segments: np.ndarray, radius: float) -> float:
     """Return the smallest gap [m] between a disc of `radius` at any point (n, 2) and the segments (k, 4)."""
+    return closest_approach(points, segments, radius)[0]
+
+
+def closest_approach(points: np.ndarray, segments: np.ndarray, radius: float) -> tuple[float, int]:
+    """Return (gap [m], index) of the point (n, 2) whose disc of `radius` comes nearest the segments (k, 4).
+
+    (inf, -1) for no points. The index says where a run came closest to a wall (summary.json).
+    """
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(points) == 0:
-        return float('inf')
-    return float(points_to_segments_distance(points, segments).min() - radius)
+        return float('inf'), -1
+    distance = points_to_segments_distance(points, segments)
+    k = int(np.argmin(distance))
+    return float(distance[k] - radius), k
 
 
 def contact_gaps(names: list[str], positions: np.ndarray, segments: np.ndarray,
