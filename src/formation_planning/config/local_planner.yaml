@@ -33,3 +33,5 @@ local_planner:
     leader_frame: robot0/base_link
     replan_cooldown: 5.0    # [s]
     dead_end_cycles: 3      # consecutive dead-end cycles (0.25 s each) before a replan request
+    stall_time: 30.0        # the leader within stall_radius this long with a local path: replan (0: off) [s]
+    stall_radius: 0.5       # [m]

@@ -25,6 +25,7 @@ from std_msgs.msg import Header
 from formation_localization.conversions import observations_from_msg
 from formation_planning.core.grid import GridSpec
 from formation_planning.core.local_planner import LocalParams, LocalPlanner
+from formation_planning.core.progress import ProgressWatch
 from formation_planning.core.rasterise import covariance_factor
 from formation_planning.ros_common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, FUSED_QOS, MAP_QOS, STATE_QOS,
                                            WARN_THROTTLE, ConfigError, declare, diagnostics_msg, occupancy_msg,
@@ -33,6 +34,7 @@ from formation_planning.ros_common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, 
 TIMING_WINDOW = 200  # recent cycles kept for median / p99 [1]
 STATE_BUFFER = 8  # recent states kept by stamp, to pair fused features with their own state [1]
 MAX_PATH_LENGTH = 1.0e4  # longest global path accepted [m] (the 250 m loop 40 times)
+STALL_GOAL_DISTANCE = 2.0  # a leader this near the last waypoint stands on purpose: no stall replan [m]
 MAX_FEATURE_DISTANCE = 100.0  # fused features are observed (<= 8 m laser + formation); beyond: garbage [m]
 
 
@@ -94,6 +96,13 @@ class LocalPlannerNode(Node):
         self.dead_end_cycles = int(declare(self, 'dead_end_cycles', 3,
                                            'consecutive dead-end cycles before a replan request [1]'))
         self.dead_end_run = 0
+        try:
+            self.stall = ProgressWatch(
+                float(declare(self, 'stall_time', 30.0, 'the leader within stall_radius this long with a local '
+                              'path: replan as on a dead end (core/progress.py; 0: off) [s]')),
+                float(declare(self, 'stall_radius', 0.5, 'how far the leader must get to count as progress [m]')))
+        except ValueError as exc:
+            raise ConfigError(f'bad parameter: {exc}') from None
         checks = [(p.size > 0 and p.resolution > 0 and p.size / p.resolution <= 2000, 'size/resolution'),
                   (p.samples >= 1 and p.fov_samples >= 1, 'samples, fov_samples >= 1'),
                   (p.fov_decimation >= 1, 'fov_decimation >= 1'), (p.laser_range > 0, 'laser_range > 0'),
@@ -144,7 +153,7 @@ class LocalPlannerNode(Node):
         self.timings: collections.deque[float] = collections.deque(maxlen=TIMING_WINDOW)
         self.stats = {'cycles': 0, 'rejected': 0, 'last_rejection': '', 'skipped_no_state': 0,
                       'dead_ends': 0, 'replan_requests': 0, 'last_reason': '', 'target_waypoint': -1,
-                      'features_before_state': 0, 'skipped_unpaired': 0}
+                      'features_before_state': 0, 'skipped_unpaired': 0, 'stall_replans': 0}
 
     def _reject(self, what: str, exc: Exception) -> None:
         """Count and warn about a malformed message (state is kept)."""
@@ -260,6 +269,21 @@ class LocalPlannerNode(Node):
                                     f'{self.dead_end_cycles} before replanning)', result.target)
         else:
             self.publish_status(MissionStatus.IDLE, result.reason, result.target)
+        self._watch_progress(result.ok, leader)
+
+    def _watch_progress(self, has_path: bool, leader: np.ndarray) -> None:
+        """Replan when the leader has a local path but has not got anywhere for stall_time (core/progress.py)."""
+        waypoints = self.planner.waypoints
+        near_goal = len(waypoints) and np.hypot(*(waypoints[-1] - leader[:2])) < STALL_GOAL_DISTANCE
+        if not has_path or near_goal:
+            self.stall.reset()  # a dead end replans by itself; at the goal the leader stands on purpose
+            return
+        if self.stall.update(self.get_clock().now().nanoseconds * 1e-9, float(leader[0]), float(leader[1])):
+            self.stats['stall_replans'] += 1
+            self.get_logger().warn(f'leader within {self.stall.radius} m for {self.stall.window} s with a local '
+                                   'path: asking for a replan on the observed map')
+            self.publish_status(MissionStatus.REPLANNING, f'no progress for {self.stall.window:g} s', -1)
+            self.request_replan()
 
     def request_replan(self) -> None:
         """Publish the observed memory (map frame, cropped to seen cells), then a replan request."""

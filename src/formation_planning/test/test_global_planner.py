@@ -233,3 +233,31 @@ def test_path_corners_keep_the_polyline():
     for a, b in zip(keep[:-1], keep[1:]):  # every dropped cell lies on the straight run between two kept
         run = walk[a:b + 1]
         assert np.all(np.diff(run, axis=0) == run[1] - run[0])
+
+
+def test_loop_250m_box_closes_the_corridor_and_the_least_risk_plan_goes_round():
+    """Paper Fig. 7 on the shipped loop_250m prior (risk map 0.17 m, 1000 samples, seed 0): from in front
+    of the box (39.0, 45.4) to the goal (60, 45) the least-risk plan takes the north corridor at 0.044.
+    With the box (1 x 1 m at (40, 45)) certain in the map, as the observed memory has it, the 0.5 m
+    footprint closes both 1 m gaps: a fixed 0.1 finds no path (session 13's loop_250m: the stall replan
+    FAILED), the exact threshold goes round the loop, 0.123, ~227 m."""
+    from pathlib import Path
+
+    from formation_localization.core.features import load_map_npz
+    from formation_planning.core.global_planner import plan_on_map
+    from formation_planning.core.risk_map import compute_risk_map
+    maps = Path(__file__).resolve().parents[2] / 'formation_sim' / 'maps'
+    stochastic_map, _, _ = load_map_npz(str(maps / 'loop_250m.npz'))
+    prior = compute_risk_map(stochastic_map, resolution=0.17, samples=1000, seed=0)
+    start, goal = (39.0, 45.4), (60.0, 45.0)
+    free = plan_on_map(prior.risk, prior.grid, start, goal, 0.5, 'exact')
+    assert free.ok and free.threshold < 0.1 and free.cost < 30.0
+    g = prior.grid
+    x = g.origin_x + (np.arange(g.shape[1]) + 0.5) * g.resolution
+    y = g.origin_y + (np.arange(g.shape[0]) + 0.5) * g.resolution
+    boxed = prior.risk.copy()
+    boxed[(np.abs(y[:, None] - 45.0) <= 0.5) & (np.abs(x[None, :] - 40.0) <= 0.5)] = 1.0
+    assert not plan_on_map(boxed, g, start, goal, 0.5, 'fixed', 0.1).ok
+    round_the_loop = plan_on_map(boxed, g, start, goal, 0.5, 'exact')
+    assert round_the_loop.ok and 0.1 < round_the_loop.threshold < 0.2 and round_the_loop.cost > 200.0
+    assert np.min(round_the_loop.xy[:, 1]) < 5.0  # by the south side of the loop

@@ -193,3 +193,54 @@ def test_local_planner_pairs_fused_features_with_the_state_of_their_stamp(ros):
         assert len(seen) == 4 and seen[3][0] == 1.0
     finally:
         node.destroy_node()
+
+
+def test_a_leader_that_gets_nowhere_with_a_local_path_asks_for_a_replan(ros):
+    """core/progress.py in the node: the leader stands in an open corridor with a local path in front of
+    it (loop_250m's box: a path it cannot drive); after stall_time the local planner publishes its
+    memory and a replan request, once per stall_time, and says so in its status."""
+    from rclpy.parameter import Parameter
+    node = LocalPlannerNode(context=ros, parameter_overrides=[Parameter('stall_time', value=1.0),
+                                                              Parameter('replan_cooldown', value=0.0)])
+    node.planner.set_global_path(np.column_stack([np.arange(0.0, 20.0, 0.1), np.zeros(200)]))
+    statuses = []
+    node.publish_status = lambda state, reason, target: statuses.append((state, reason))
+    st = FormationState()
+    st.state = [2.5, 0.0, 0.0, -1.3, 0.75, 0.0, -1.3, -0.75, 0.0]
+    st.covariance = (np.eye(9) * 1e-4).ravel().tolist()
+    fused = FeatureObservations()
+    fused.header.frame_id = 'robot0/base_link'
+    fused.features = feature_msgs_from_set(segment_lines([(-4.0, 1.475, 5.0, 1.475), (-4.0, -1.475, 5.0, -1.475)]))
+    try:
+        t0 = time.monotonic()
+        k = 0
+        cycle_times = []
+        while time.monotonic() - t0 < 3.0:
+            k += 1
+            for msg in (st, fused):
+                msg.header.stamp.sec, msg.header.stamp.nanosec = k // 4, (k % 4) * 250_000_000
+            node.on_state(st)
+            node.on_fused_features(fused)
+            cycle_times.append(time.monotonic())
+            time.sleep(0.1)
+        assert node.stats['cycles'] == k and (MissionStatus.EXECUTING, 'local path') in statuses
+        # One stall per full second of standing (re-anchored at each): 2 (or, with slow first cycles, fewer
+        # seconds spanned: at most as many as whole seconds between the first and the last cycle).
+        span = cycle_times[-1] - cycle_times[0]
+        assert 2 <= node.stats['stall_replans'] <= int(span), (node.stats['stall_replans'], span)
+        assert node.stats['replan_requests'] == node.stats['stall_replans']
+        assert (MissionStatus.REPLANNING, 'no progress for 1 s') in statuses
+        # Near the last waypoint the leader stands on purpose: no stall.
+        stalls = node.stats['stall_replans']
+        node.planner.set_global_path(np.column_stack([np.arange(0.0, 3.05, 0.1), np.zeros(31)]))
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 1.5:
+            k += 1
+            for msg in (st, fused):
+                msg.header.stamp.sec, msg.header.stamp.nanosec = k // 4, (k % 4) * 250_000_000
+            node.on_state(st)
+            node.on_fused_features(fused)
+            time.sleep(0.1)
+        assert node.stats['stall_replans'] == stalls
+    finally:
+        node.destroy_node()

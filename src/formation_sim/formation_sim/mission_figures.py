@@ -15,10 +15,11 @@ ROBOT_COLOURS = ['tab:green', 'tab:blue', 'tab:orange', 'tab:purple', 'tab:brown
 def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_paths: list,
                   local_paths: list, replan_points: list, samples, nees_upper: float, dof: int,
                   risk: tuple[np.ndarray, tuple[float, float, float]] | None = None,
-                  shortcut_points: list | None = None) -> list[pathlib.Path]:
+                  shortcut_points: list | None = None, goal=None) -> list[pathlib.Path]:
     """Write trajectories.png, nees.png, errors.png and shape_error.png; return their paths.
 
     global_paths: every global plan (n_i, 2) in order (the last one solid, earlier ones dotted).
+    goal (2,): the mission's goal (None: the world file's; loop_250m's mission goal differs from it).
     """
     out_dir = pathlib.Path(out_dir)
     written = []
@@ -52,7 +53,7 @@ def write_figures(out_dir: pathlib.Path, world, trajectories: dict, global_paths
     if shortcut_points:
         pts = np.asarray(shortcut_points)
         ax.plot(pts[:, 0], pts[:, 1], 'm^', ms=9, label='later waypoint chosen')
-    ax.plot(*world.goal, 'r*', ms=14, label='goal')
+    ax.plot(*(world.goal if goal is None else goal), 'r*', ms=14, label='goal')
     ax.set_aspect('equal')
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')

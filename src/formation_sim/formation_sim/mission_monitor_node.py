@@ -616,7 +616,7 @@ class MissionMonitor(Node):
             mission_figures.write_figures(self.out_dir, self.world, self.trajectories, self.global_paths,
                                           self.local_paths, self.replan_points, self.samples,
                                           summary['nees_upper_bound_95'], summary['nees_dof'], self.risk_grid,
-                                          self.shortcut_points)
+                                          self.shortcut_points, goal=self.goal)
         return summary
 
 

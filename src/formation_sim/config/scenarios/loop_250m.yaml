@@ -3,8 +3,10 @@
 global_planner:
   ros__parameters:
     goal: [60.0, 45.0]         # north corridor: the short west/north route meets the box (Fig. 7) [m]
-    threshold_mode: fixed
-    threshold: 0.1
+    # The least-risk plan (Fig. 7: "depending on the risk level, the corridor is considered traversable
+    # or not"): 0.044 by the north corridor; with the box in the observed memory the corridor is closed
+    # and the way round the loop (~227 m) needs 0.123. A fixed 0.1 found no path there (session 13).
+    threshold_mode: exact
 mission_monitor:
   ros__parameters:
     scenario: loop_250m
