@@ -34,7 +34,6 @@ from formation_planning.ros_common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, 
 TIMING_WINDOW = 200  # recent cycles kept for median / p99 [1]
 STATE_BUFFER = 8  # recent states kept by stamp, to pair fused features with their own state [1]
 MAX_PATH_LENGTH = 1.0e4  # longest global path accepted [m] (the 250 m loop 40 times)
-STALL_GOAL_DISTANCE = 2.0  # a leader this near the last waypoint stands on purpose: no stall replan [m]
 MAX_FEATURE_DISTANCE = 100.0  # fused features are observed (<= 8 m laser + formation); beyond: garbage [m]
 
 
@@ -273,10 +272,13 @@ class LocalPlannerNode(Node):
 
     def _watch_progress(self, has_path: bool, leader: np.ndarray) -> None:
         """Replan when the leader has a local path but has not got anywhere for stall_time (core/progress.py)."""
+        # With the goal inside its own map the local planner sees the whole way there, so a global replan
+        # cannot help: the leader waits for its formation (door_opens, 2 m before the goal: two stall
+        # replans to the same 2 m plan in a fresh clone's test_mission run) or stands at the goal.
         waypoints = self.planner.waypoints
-        near_goal = len(waypoints) and np.hypot(*(waypoints[-1] - leader[:2])) < STALL_GOAL_DISTANCE
-        if not has_path or near_goal:
-            self.stall.reset()  # a dead end replans by itself; at the goal the leader stands on purpose
+        goal_in_view = len(waypoints) and np.hypot(*(waypoints[-1] - leader[:2])) < 0.5 * self.planner.p.size
+        if not has_path or goal_in_view:
+            self.stall.reset()  # a dead end replans by itself
             return
         if self.stall.update(self.get_clock().now().nanoseconds * 1e-9, float(leader[0]), float(leader[1])):
             self.stats['stall_replans'] += 1

@@ -198,7 +198,7 @@ def test_local_planner_pairs_fused_features_with_the_state_of_their_stamp(ros):
 def test_a_leader_that_gets_nowhere_with_a_local_path_asks_for_a_replan(ros):
     """core/progress.py in the node: the leader stands in an open corridor with a local path in front of
     it (loop_250m's box: a path it cannot drive); after stall_time the local planner publishes its
-    memory and a replan request, once per stall_time, and says so in its status."""
+    memory and a replan request, once per stall_time, and says so in its status; not with the goal in view."""
     from rclpy.parameter import Parameter
     node = LocalPlannerNode(context=ros, parameter_overrides=[Parameter('stall_time', value=1.0),
                                                               Parameter('replan_cooldown', value=0.0)])
@@ -230,7 +230,7 @@ def test_a_leader_that_gets_nowhere_with_a_local_path_asks_for_a_replan(ros):
         assert 2 <= node.stats['stall_replans'] <= int(span), (node.stats['stall_replans'], span)
         assert node.stats['replan_requests'] == node.stats['stall_replans']
         assert (MissionStatus.REPLANNING, 'no progress for 1 s') in statuses
-        # Near the last waypoint the leader stands on purpose: no stall.
+        # With the goal inside the local map (3 m ahead; the map's half side is 5 m): no stall replan.
         stalls = node.stats['stall_replans']
         node.planner.set_global_path(np.column_stack([np.arange(0.0, 3.05, 0.1), np.zeros(31)]))
         t0 = time.monotonic()
