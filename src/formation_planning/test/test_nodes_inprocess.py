@@ -211,19 +211,23 @@ def test_a_leader_that_gets_nowhere_with_a_local_path_asks_for_a_replan(ros):
     fused = FeatureObservations()
     fused.header.frame_id = 'robot0/base_link'
     fused.features = feature_msgs_from_set(segment_lines([(-4.0, 1.475, 5.0, 1.475), (-4.0, -1.475, 5.0, -1.475)]))
-    try:
-        t0 = time.monotonic()
-        k = 0
-        cycle_times = []
-        while time.monotonic() - t0 < 3.0:
-            k += 1
+    sent = [0]
+
+    def stand(seconds):
+        """Feed the standing leader's state and view every 0.1 s for ``seconds``; return the cycle times."""
+        times, t0 = [], time.monotonic()
+        while time.monotonic() - t0 < seconds:
+            sent[0] += 1
             for msg in (st, fused):
-                msg.header.stamp.sec, msg.header.stamp.nanosec = k // 4, (k % 4) * 250_000_000
+                msg.header.stamp.sec, msg.header.stamp.nanosec = sent[0] // 4, (sent[0] % 4) * 250_000_000
             node.on_state(st)
             node.on_fused_features(fused)
-            cycle_times.append(time.monotonic())
+            times.append(time.monotonic())
             time.sleep(0.1)
-        assert node.stats['cycles'] == k and (MissionStatus.EXECUTING, 'local path') in statuses
+        return times
+    try:
+        cycle_times = stand(3.0)
+        assert node.stats['cycles'] == sent[0] and (MissionStatus.EXECUTING, 'local path') in statuses
         # One stall per full second of standing (re-anchored at each): 2 (or, with slow first cycles, fewer
         # seconds spanned: at most as many as whole seconds between the first and the last cycle).
         span = cycle_times[-1] - cycle_times[0]
@@ -233,14 +237,7 @@ def test_a_leader_that_gets_nowhere_with_a_local_path_asks_for_a_replan(ros):
         # With the goal inside the local map (3 m ahead; the map's half side is 5 m): no stall replan.
         stalls = node.stats['stall_replans']
         node.planner.set_global_path(np.column_stack([np.arange(0.0, 3.05, 0.1), np.zeros(31)]))
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < 1.5:
-            k += 1
-            for msg in (st, fused):
-                msg.header.stamp.sec, msg.header.stamp.nanosec = k // 4, (k % 4) * 250_000_000
-            node.on_state(st)
-            node.on_fused_features(fused)
-            time.sleep(0.1)
+        stand(1.5)
         assert node.stats['stall_replans'] == stalls
     finally:
         node.destroy_node()
