@@ -27,7 +27,7 @@ from formation_control.core.give_way import path_ahead, resample
 from formation_control.core.leader_strategy import LeaderParams, carrot_point, leader_step, passing_monitor
 from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command,
                                            integrate_commands, pose_at_stamp, scan_geometry_ok, scan_to_points,
-                                           teammate_sigma, without_teammates)
+                                           passing_distance, teammate_sigma, without_teammates)
 from formation_control.core.spring_damper import Formation, MovingMemory, admissible_shape_error, moving_points
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, PLAN_QOS, SCAN_QOS,
@@ -280,7 +280,7 @@ class LeaderNode(Node):
         # Standing for pass_wait: sidestep teammates ahead until the guard's band clears them (pass_force).
         passing = self._passing.update(now, float(self._cmd[0]))  # the last command sent (guard included)
         self._counters['pass_ticks'] += int(passing)
-        mate_need = self._guard.robot_radius + self._guard.side_margin + mate_radius
+        mate_need = passing_distance(self._guard, mate_radius)
         v, w, reached, clamped, self._u = leader_step(self._path, state.poses[0], self._shape_err, points,
                                                       self._cmd, self._u, self._dt, self._leader, self._params,
                                                       moving, state.poses[1:, :2] if passing else None, mate_need)

@@ -270,3 +270,8 @@ def test_the_leader_passes_only_after_standing_for_pass_wait():
     assert not any(standing[:40]) and all(standing[40:])                     # passes from t = 9 s
     with pytest.raises(ValueError, match='pass_wait'):
         ls.LeaderParams(pass_wait=0.0).validate()
+
+
+def test_passing_distance_is_the_band_half_width_plus_the_disc():
+    assert safety.passing_distance(G, np.array([0.4, 0.5])) == pytest.approx(
+        G.robot_radius + G.side_margin + np.array([0.4, 0.5]))

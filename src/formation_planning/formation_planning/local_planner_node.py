@@ -281,7 +281,7 @@ class LocalPlannerNode(Node):
             self.stall.reset()  # a dead end replans by itself
             return
         if self.stall.update(self.get_clock().now().nanoseconds * 1e-9, float(leader[0]), float(leader[1])):
-            self.stats['stall_replans'] += 1
+            self.stats['stall_replans'] = self.stall.stalls
             self.get_logger().warn(f'leader within {self.stall.radius} m for {self.stall.window} s with a local '
                                    'path: asking for a replan on the observed map')
             self.publish_status(MissionStatus.REPLANNING, f'no progress for {self.stall.window:g} s', -1)

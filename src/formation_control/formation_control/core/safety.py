@@ -231,6 +231,12 @@ def scan_geometry_ok(angle_min: float, angle_increment: float, range_min: float,
     return all(math.isfinite(v) for v in values) and 0.0 <= range_min < range_max <= MAX_SCAN_RANGE
 
 
+def passing_distance(params: GuardParams, mate_radius):
+    """Return the lateral distance [m] (per teammate disc radius) at which a teammate's disc stays out of
+    the guard's straight band: band half-width (radius + side_margin) + the disc's radius (pass_force)."""
+    return params.robot_radius + params.side_margin + np.asarray(mate_radius, dtype=float)
+
+
 def disc_outline(centres: np.ndarray, radius, count: int = 24) -> np.ndarray:
     """Return points (m*count, 2) on the circles of ``radius`` around centres (m,2): teammates' footprints.
 

@@ -18,7 +18,7 @@ from formation_control.core.formation_frame import TRACK_MARGIN, TrailFrame
 from formation_control.core.formation_model import unicycle_increment
 from formation_control.core.leader_strategy import LeaderParams, leader_step, passing_monitor
 from formation_control.core.recovery import RecoveryParams, StuckMonitor
-from formation_control.core.safety import GuardParams, disc_outline, guard_command
+from formation_control.core.safety import GuardParams, disc_outline, guard_command, passing_distance
 from formation_control.core.spring_damper import (Formation, SpringDamperParams, admissible_shape_error,
                                                   follower_step, moving_points,
                                                   robot_velocity, saturate_command,
@@ -94,6 +94,7 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
     frame = trail.update(poses[0])
     stuck = [StuckMonitor(recovery) for _ in range(n)]
     passer = passing_monitor(leader_params)  # when the leader sidesteps teammates (pass_force)
+    need = passing_distance(guard, np.full(n - 1, guard.robot_radius + teammate_margin))
     for k in range(steps):
         t = k * dt
         pts = obstacles(t) if obstacles is not None else np.zeros((0, 2))
@@ -121,8 +122,6 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
             return np.concatenate([scans[i], disc_outline(mates, np.full(n - 1, guard.robot_radius + teammate_margin))])
         del history[:-moving_lag]
         if path is not None and not reached:
-            # The guard passes a teammate whose disc stays out of its band: the lateral distance it needs.
-            need = np.full(n - 1, guard.robot_radius + guard.side_margin + guard.robot_radius + teammate_margin)
             passing = teammates_in_guard and passer.update(t, cmds[0, 0])
             v, w, reached, c, virtual[0] = leader_step(path, poses[0], err, scans[0], cmds[0], virtual[0], dt,
                                                        leader_params, params, moving[0],
