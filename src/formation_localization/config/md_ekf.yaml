@@ -32,6 +32,10 @@ md_ekf:
     # position Jacobian (README "Parallel walls"): the wedge between two parallel walls' map angles
     # is no along-wall information. 0 = each line's own map angle (paper eq. 5).
     parallel_line_sigma: 3.0             # [1]
+    # ... at least: a fixed 3 sigma over all pairs of a large map's lines splits truly parallel walls
+    # (the 250 m loop's 71 lines: 35 of 60 map draws). Family-wise: split with probability <= this
+    # (Bonferroni over the line pairs: 4.43 sigma for door_opens' 15 lines, 5.07 for the loop's 71).
+    parallel_line_false_split: 0.001     # [1]
     # md_ekf keeps the formation's cross-covariance with the map (P_RM, 3m x 2n) and uses it in the
     # differenced update (README "Map cross-covariance"): a feature seen again after a gap (a lost
     # message, a turn) is not new information. false = the paper's MD-EKF.

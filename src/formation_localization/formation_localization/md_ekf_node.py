@@ -58,6 +58,7 @@ DEFAULTS = {
     'pair_once_per': 'robot',
     'stale_after': 1.0,
     'parallel_line_sigma': 3.0,
+    'parallel_line_false_split': 0.001,
     'track_map_cross': True,
     'checkpoint_file': '',
     'checkpoint_period': 1.0,
@@ -83,6 +84,8 @@ DESCRIPTIONS = {
     'stale_after': 'report a robot as stale when its newest observation is older than this [s]',
     'parallel_line_sigma': ("map lines whose angles are parallel within this many sigma share the direction of "
                             "their position Jacobian (0 = each line's own map angle, paper eq. 5) [1]"),
+    'parallel_line_false_split': ('the parallel test is at least as wide as the one that splits truly parallel map lines '
+                                  'with this probability (Bonferroni over the map\'s line pairs; 0 = off) [1]'),
     'track_map_cross': ("md_ekf: keep the formation's cross-covariance with the map and use it in the "
                         'differenced update (beyond the paper; README "Map cross-covariance")'),
     'checkpoint_file': "write the filter state here; a (re)started node resumes from it ('' = off)",
@@ -129,6 +132,8 @@ class MdEkfNode(Node):
             raise ValueError('parameter stale_after: must be > 0')
         if not (math.isfinite(float(p['parallel_line_sigma'])) and float(p['parallel_line_sigma']) >= 0):
             raise ValueError(f'parameter parallel_line_sigma: {p["parallel_line_sigma"]} is not a finite value >= 0')
+        if not 0.0 <= float(p['parallel_line_false_split']) < 1.0:
+            raise ValueError(f'parameter parallel_line_false_split: {p["parallel_line_false_split"]} is not in [0, 1)')
         x0, _ = fm.leader_centric_from_absolute(poses.reshape(m, 3))
         self.pipeline = LeaderPipeline(PipelineConfig(
             robot_ids=self.robots, filter_name=p['filter'], md_variant=p['md_variant'], initial_state=x0,
@@ -139,6 +144,7 @@ class MdEkfNode(Node):
             range_bias_sigma=dict(zip(bias_sensors, bias_sigma)), update_with_corners=bool(p['update_with_corners']),
             pair_once_per=str(p['pair_once_per']),
             stale_after=float(p['stale_after']), parallel_line_sigma=float(p['parallel_line_sigma']),
+            parallel_line_false_split=float(p['parallel_line_false_split']),
             track_map_cross=bool(p['track_map_cross'])))
         self.md_variant = p['md_variant']
         self.filter_name = p['filter']

@@ -305,6 +305,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument('--odom-sigma-rate', default=None, help='x,y,yaw per unit travelled (default: the params file\'s)')
     ap.add_argument('--parallel-line-sigma', type=float, default=None,
                     help="lines parallel within this many sigma share their Jacobian's direction (0 = off; default: the params file's)")
+    ap.add_argument('--parallel-line-false-split', type=float, default=None,
+                    help='family-wise split probability of parallel lines (0 = off; default: the params file\'s)')
     ap.add_argument('--track-map-cross', choices=('true', 'false'), default=None,
                     help="md_ekf keeps the state-map cross-covariance (default: the params file's)")
     ap.add_argument('--steps', action='store_true', help='print every step')
@@ -355,6 +357,10 @@ def _config_from_args(args: argparse.Namespace, rec: Recording) -> tuple[Pipelin
         kw['parallel_line_sigma'] = float(params['parallel_line_sigma'])
     if args.parallel_line_sigma is not None:
         kw['parallel_line_sigma'] = args.parallel_line_sigma
+    if 'parallel_line_false_split' in params:
+        kw['parallel_line_false_split'] = float(params['parallel_line_false_split'])
+    if args.parallel_line_false_split is not None:
+        kw['parallel_line_false_split'] = args.parallel_line_false_split
     if 'track_map_cross' in params:
         kw['track_map_cross'] = bool(params['track_map_cross'])
     if args.track_map_cross is not None:

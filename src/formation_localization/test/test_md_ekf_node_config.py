@@ -25,6 +25,7 @@ def test_shipped_yaml_equals_the_node_defaults():
     ('filter', 'ukf', "parameter filter: 'ukf' is not one of"),
     ('range_bias_sigma', [-0.01], 'parameters range_bias_sensors / range_bias_sigma'),
     ('parallel_line_sigma', -1.0, 'parameter parallel_line_sigma: -1.0 is not a finite value >= 0'),
+    ('parallel_line_false_split', 1.5, 'parameter parallel_line_false_split: 1.5 is not in'),
 ])
 def test_bad_parameter_stops_the_node_naming_it(name, value, message):
     ctx = rclpy.Context()

@@ -113,3 +113,39 @@ def test_bad_sigma_is_refused():
     m = _map([LINE], [[1.0, 0.0]])
     with pytest.raises(ValueError, match='parallel_line_sigma'):
         FormationFilter('md_ekf', np.zeros(3), np.eye(3) * 0.01, m, parallel_line_sigma=-1.0)
+
+
+def test_family_sigma_known_answers():
+    from formation_localization.core.parallel_lines import family_sigma
+    # Bonferroni over n(n-1)/2 pairs, two-sided: door_opens' 15 lines, the 250 m loop's 71 (md_ekf.yaml)
+    assert family_sigma(15, 0.01) == pytest.approx(3.9024, abs=1e-3)
+    assert family_sigma(71, 0.01) == pytest.approx(4.6101, abs=1e-3)
+    assert family_sigma(2, 0.05) == pytest.approx(1.95996, abs=1e-4)  # one pair: the plain two-sided test
+    assert family_sigma(1, 0.01) == 0.0 and family_sigma(40, 0.0) == 0.0
+    with pytest.raises(ValueError, match='false_split'):
+        family_sigma(10, 1.0)
+
+
+def test_family_wise_threshold_keeps_truly_parallel_lines_together():
+    # 40 truly parallel lines, independent 0.01 rad angle errors, 400 map draws (seed 3): a fixed 3 sigma
+    # over their 780 pairs splits about half of the draws (191 of 400); the family-wise test at 0.01 splits at most 1 % in
+    # expectation (Bonferroni is conservative). Bound: P(>= 12 of 400 | p = 0.01) < 1e-3.
+    rng = np.random.default_rng(3)
+    n, draws = 40, 400
+    split_fixed = split_family = 0
+    for _ in range(draws):
+        params = np.c_[np.arange(n, dtype=float), 0.5 * np.pi + SIGMA_ALPHA * rng.standard_normal(n)]
+        m = _map([LINE] * n, params)
+        split_fixed += len(set(parallel_line_groups(m.features.types, m.features.params, m.joint_covariance,
+                                                    3.0))) > 1
+        split_family += len(set(parallel_line_groups(m.features.types, m.features.params, m.joint_covariance,
+                                                     3.0, false_split=0.01))) > 1
+    assert split_fixed > draws // 3, split_fixed
+    assert split_family < 12, split_family
+
+
+def test_family_wise_threshold_still_separates_distinct_walls():
+    # 20 lines at 0 rad and 20 at 0.2 rad (20 sigma apart): two groups with the family-wise test too
+    m = _map([LINE] * 40, np.c_[np.arange(40.0), np.repeat([0.0, 0.2], 20)])
+    labels = parallel_line_groups(m.features.types, m.features.params, m.joint_covariance, 3.0, false_split=0.01)
+    assert len(set(labels[:20])) == 1 and len(set(labels[20:])) == 1 and labels[0] != labels[20]

@@ -427,13 +427,15 @@ class FormationFilter:
 
     def __init__(self, name: str, x_r: np.ndarray, p_r: np.ndarray, stochastic_map: StochasticMap,
                  md_variant: str = DEFAULT_MD_VARIANT, parallel_line_sigma: float = 0.0,
-                 track_map_cross: bool = False) -> None:
+                 track_map_cross: bool = False, parallel_line_false_split: float = 0.0) -> None:
         if name not in FILTERS:
             raise ValueError(f'unknown filter {name!r}; expected one of {", ".join(FILTERS)}')
         if md_variant not in MD_VARIANTS:
             raise ValueError(f'unknown md_variant {md_variant!r}; expected one of {", ".join(MD_VARIANTS)}')
         if not (np.isfinite(parallel_line_sigma) and parallel_line_sigma >= 0.0):
             raise ValueError(f'parallel_line_sigma must be finite and >= 0, got {parallel_line_sigma}')
+        if not 0.0 <= parallel_line_false_split < 1.0:
+            raise ValueError(f'parallel_line_false_split must be in [0, 1), got {parallel_line_false_split}')
         self.md_variant = md_variant
         # md_ekf: keep Cov(x_R, map) (P_RM, as schmidt does) and use it in the differenced update
         # (md_update's map_cross); its first update, and any after one without pairings, is then the
@@ -443,6 +445,8 @@ class FormationFilter:
         # (core.parallel_lines); 0: each line's own map angle (paper eq. 5). Not for 'joint',
         # which linearises at its refined map.
         self.parallel_line_sigma = float(parallel_line_sigma)
+        # > 0: the threshold is at least the family-wise one for the map's line count (core.parallel_lines).
+        self.parallel_line_false_split = float(parallel_line_false_split)
         self._line_angles: tuple[StochasticMap, np.ndarray] | None = None  # (map, its angles), see line_angles
         self.name = name
         self.x = np.asarray(x_r, dtype=float).copy()
@@ -477,7 +481,7 @@ class FormationFilter:
         if cached is None or cached[0] is not self.map:
             fs = self.map.features
             cached = (self.map, jacobian_line_angles(fs.types, fs.params, self.map.joint_covariance,
-                                                     self.parallel_line_sigma))
+                                                     self.parallel_line_sigma, self.parallel_line_false_split))
             self._line_angles = cached
         return cached[1]
 

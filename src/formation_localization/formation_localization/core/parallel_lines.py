@@ -16,22 +16,46 @@ angles are statistically indistinguishable from parallel (every pair of a group 
 complete-linkage grouping, so no chain of small steps joins two distinguishable walls) share
 one direction: their circular mean (mod π). Only the position Jacobian uses it; the innovation
 and the map Jacobian G_F keep α̂_F, so the map noise model is unchanged.
+
+The test is run on every pair of the map's lines at once, so a fixed 3σ splits truly parallel
+walls often in a large map: the shipped 250 m loop (71 lines) into 4 groups of the 2 directions,
+and 35 of 60 of its map draws (the largest pairwise z within a truly parallel set: median 3.21,
+max 4.47). A split group reads along-wall position from the wedge again (door_opens map draw 78:
+51 % of the steps under the NEES bound split, 91 % merged). ``false_split`` sets the threshold
+family-wise instead: Bonferroni over the P = n(n-1)/2 line pairs, k = Φ⁻¹(1 - false_split / 2P),
+never below k_sigma. The costs are lopsided (a split makes the filter over-confident; merging two
+walls 4-5σ apart only leaves out their real wedge), so md_ekf.yaml asks for 0.001: 4.43σ for
+door_opens' 15 lines, 5.07σ for the loop's 71.
 """
 from __future__ import annotations
 
 import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
+from scipy.stats import norm
 
 from formation_control.core.se2 import wrap_angle
 from formation_localization.core.features import LINE
 
 
-def parallel_line_groups(types: np.ndarray, params: np.ndarray, joint_covariance: np.ndarray,
-                         k_sigma: float) -> np.ndarray:
-    """Return a group label per feature (n,): lines of one label are pairwise parallel within k_sigma; -1 for points.
+def family_sigma(lines: int, false_split: float) -> float:
+    """Return the pairwise threshold [σ] at which ``lines`` truly parallel lines are split with
+    probability at most ``false_split`` (Bonferroni over their n(n-1)/2 pairs, two-sided); 0 if
+    false_split is 0 or there is no pair."""
+    if not 0.0 <= false_split < 1.0:
+        raise ValueError(f'false_split must be in [0, 1), got {false_split}')
+    pairs = lines * (lines - 1) // 2
+    if false_split == 0.0 or pairs < 1:
+        return 0.0
+    return float(norm.isf(false_split / (2.0 * pairs)))
 
-    The test of lines i, j: |wrap_π(α_i - α_j)| ≤ k_sigma σ_ij, σ_ij² = P_αiαi + P_αjαj - 2 P_αiαj.
+
+def parallel_line_groups(types: np.ndarray, params: np.ndarray, joint_covariance: np.ndarray,
+                         k_sigma: float, false_split: float = 0.0) -> np.ndarray:
+    """Return a group label per feature (n,): lines of one label are pairwise parallel within k; -1 for points.
+
+    The test of lines i, j: |wrap_π(α_i - α_j)| ≤ k σ_ij, σ_ij² = P_αiαi + P_αjαj - 2 P_αiαj, with
+    k = max(k_sigma, family_sigma(lines, false_split)).
     """
     types = np.asarray(types).reshape(-1)
     labels = np.full(types.size, -1, dtype=int)
@@ -49,17 +73,18 @@ def parallel_line_groups(types: np.ndarray, params: np.ndarray, joint_covariance
     z = 0.5 * (z + z.T)
     np.fill_diagonal(z, 0.0)
     tree = linkage(squareform(z, checks=False), method='complete')
-    labels[lines] = fcluster(tree, t=k_sigma, criterion='distance') - 1
+    k = max(float(k_sigma), family_sigma(int(lines.size), false_split))
+    labels[lines] = fcluster(tree, t=k, criterion='distance') - 1
     return labels
 
 
 def jacobian_line_angles(types: np.ndarray, params: np.ndarray, joint_covariance: np.ndarray,
-                         k_sigma: float) -> np.ndarray:
+                         k_sigma: float, false_split: float = 0.0) -> np.ndarray:
     """Return per feature (n,) the angle for the position Jacobian: a line's group mean (mod π,
     nearest to its own α̂), its own α̂ when alone; points keep params[:, 1] (unused)."""
     params = np.asarray(params, dtype=float)
     out = params[:, 1].copy()
-    labels = parallel_line_groups(types, params, joint_covariance, k_sigma)
+    labels = parallel_line_groups(types, params, joint_covariance, k_sigma, false_split)
     for label in np.unique(labels[labels >= 0]):
         members = np.nonzero(labels == label)[0]
         mean = 0.5 * np.angle(np.mean(np.exp(2j * out[members])))

@@ -67,6 +67,9 @@ class PipelineConfig:
     # Map lines parallel within this many sigma share the direction of their position Jacobian
     # (core.parallel_lines; 0 = each line's own map angle, paper eq. 5).
     parallel_line_sigma: float = 3.0
+    # ... and at least the family-wise threshold that splits truly parallel lines of the map with at most
+    # this probability (Bonferroni over its line pairs; 0 = parallel_line_sigma alone).
+    parallel_line_false_split: float = 0.001
     # md_ekf: keep the state's cross-covariance with the map (core.filters.md_update's map_cross).
     track_map_cross: bool = True
 
@@ -170,7 +173,7 @@ class LeaderPipeline:
         if self.filter is None:
             self.filter = FormationFilter(self.config.filter_name, self.x0, self.p0, stochastic_map,
                                           self.config.md_variant, self.config.parallel_line_sigma,
-                                          self.config.track_map_cross)
+                                          self.config.track_map_cross, self.config.parallel_line_false_split)
         else:
             self.filter.set_map(stochastic_map)
         restored = self._restored_p_rm

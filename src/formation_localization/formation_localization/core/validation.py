@@ -7,10 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from formation_control.core.se2 import MAX_COORD
 from formation_localization.core.features import LINE, POINT, FeatureSet, StochasticMap, validate_stochastic_map
 
 MAX_FUTURE = 0.5  # stamps later than now + this are rejected [s]
-MAX_ABS = 1e6  # coordinates beyond this are treated as garbage [m]
+MAX_ABS = MAX_COORD  # coordinates beyond this are treated as garbage [m] (formation_control.core.se2)
 
 REASONS = ('unknown_robot', 'bad_frame', 'stamp_future', 'stamp_old', 'bad_size', 'non_finite',
            'bad_type', 'non_spd', 'bad_line', 'empty_map', 'bad_map', 'out_of_range')
