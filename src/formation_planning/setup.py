@@ -28,6 +28,7 @@ setup(
             'global_planner = formation_planning.global_planner_node:main',
             'local_planner = formation_planning.local_planner_node:main',
             'benchmark = formation_planning.benchmark:main',
+            'benchmark_local = formation_planning.benchmark_local:main',
             'figures = formation_planning.figures:main',
         ],
     },
