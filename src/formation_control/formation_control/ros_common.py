@@ -14,6 +14,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from formation_control.core.formation_frame import COLUMN_FOLLOWERS, TRACK_MARGIN, TrailFrame
 from formation_control.core.safety import GuardParams
+from formation_control.core.se2 import MAX_COORD
 from formation_control.node_runtime import ConfigError, run_node as run  # noqa: F401 - re-exported
 from formation_control.core.spring_damper import SpringDamperParams
 
@@ -28,9 +29,6 @@ DIAGNOSTICS_QOS = STATE_QOS
 SCAN_QOS = qos_profile_sensor_data
 DIAGNOSTICS_PERIOD = 1.0  # [s]
 WARN_THROTTLE = 2.0  # [s]
-# Path points beyond this are garbage (formation_localization's MAX_ABS too): differences of two finite
-# coordinates near 1e308 overflow to inf, and arc lengths with them (a fuzzed path crashed the leader).
-MAX_PATH_COORD = 1e6  # [m]
 
 
 def declare(node: Node, name: str, default: Any, description: str) -> Any:
@@ -122,9 +120,9 @@ def stamp_seconds(stamp: Any) -> float:
 
 def path_xy(msg: Any) -> np.ndarray | None:
     """Return a nav_msgs/Path's points (k,2) in the map frame; None if its frame is not map or a point is not
-    finite or beyond MAX_PATH_COORD."""
+    finite or beyond MAX_COORD."""
     xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=float).reshape(-1, 2)
-    if msg.header.frame_id not in ('map', '') or not np.all(np.abs(xy) <= MAX_PATH_COORD):  # NaN fails too
+    if msg.header.frame_id not in ('map', '') or not np.all(np.abs(xy) <= MAX_COORD):  # NaN fails too
         return None
     return xy
 
@@ -158,7 +156,7 @@ def checked_path(node: Node, msg: Any, counters: dict) -> np.ndarray | None:
     if xy is None:
         counters['paths_rejected'] += 1
         node.get_logger().warn(f'path rejected (frame "{msg.header.frame_id}", or points non-finite or '
-                               f'beyond {MAX_PATH_COORD:g} m)', throttle_duration_sec=WARN_THROTTLE)
+                               f'beyond {MAX_COORD:g} m)', throttle_duration_sec=WARN_THROTTLE)
     return xy
 
 

@@ -168,7 +168,7 @@ def test_a_path_at_1e308_m_is_rejected_and_counted_the_leader_lives_on(harness):
     for k, p in enumerate(hostile.poses):
         p.pose.position.x, p.pose.position.y = (1e308, -1e308) if k % 2 else (-1e308, 1e308)
     far = _path(node)
-    far.poses[-1].pose.position.x = 2e6  # beyond MAX_PATH_COORD (1e6 m), finite differences
+    far.poses[-1].pose.position.x = 2e6  # beyond MAX_COORD (1e6 m), finite differences
     harness['diag'].clear()
     t0 = time.monotonic()
     while time.monotonic() < t0 + 3.0:

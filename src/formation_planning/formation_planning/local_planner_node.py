@@ -23,6 +23,7 @@ from rclpy.node import Node
 from std_msgs.msg import Header
 
 from formation_localization.conversions import observations_from_msg
+from formation_control.core.se2 import MAX_COORD
 from formation_planning.core.grid import GridSpec
 from formation_planning.core.local_planner import LocalParams, LocalPlanner
 from formation_planning.core.progress import ProgressWatch
@@ -192,9 +193,10 @@ class LocalPlannerNode(Node):
     def on_global_path(self, msg: Path) -> None:
         """Take the global path's points as waypoints."""
         try:
-            if msg.header.frame_id not in ('', 'map'):
-                raise ValueError(f'frame {msg.header.frame_id!r} is not map')
             xy = path_xy(msg)
+            if xy is None:
+                raise ValueError(f'frame {msg.header.frame_id!r} is not map, or a point is not finite or beyond '
+                                 f'{MAX_COORD:g} m')
             length = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
             if not length <= MAX_PATH_LENGTH:  # waypoints every 0.5 m: a 1e9 m path would need 2e9 of them
                 raise ValueError(f'path length {length:.3g} m exceeds {MAX_PATH_LENGTH} m')

@@ -7,13 +7,13 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from formation_msgs.msg import RiskMap as RiskMapMsg
-from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
+from nav_msgs.msg import MapMetaData, OccupancyGrid
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from formation_control.node_runtime import ConfigError, run_node as run  # noqa: F401 - re-exported
-from formation_control.ros_common import path_msg, yaw_quaternion  # noqa: F401 - re-exported (one Path builder)
+from formation_control.ros_common import path_msg, path_xy, yaw_quaternion  # noqa: F401 - re-exported (one Path builder, one parser)
 from formation_localization.core.validation import MAX_ABS
 from formation_planning.core.grid import GridSpec
 from formation_planning.core.risk_map import occupancy_values
@@ -99,14 +99,6 @@ def risk_from_msg(msg: RiskMapMsg, allow_nan: bool = False) -> tuple[np.ndarray,
     if np.any((risk[finite] < 0) | (risk[finite] > 1)):
         raise ValueError('risk outside [0, 1]')
     return risk.reshape(grid.shape), grid
-
-
-def path_xy(msg: Path) -> np.ndarray:
-    """Return the points (k, 2) [m] of a Path; ValueError if non-finite."""
-    xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=float).reshape(-1, 2)
-    if not np.all(np.isfinite(xy)):
-        raise ValueError('path contains NaN or inf')
-    return xy
 
 
 def diagnostics_msg(node: Node, level: bytes, message: str, values: dict[str, Any]) -> DiagnosticArray:

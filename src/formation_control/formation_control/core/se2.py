@@ -9,6 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
+# Inputs with |x| or |y| beyond this are garbage, in every package (observations, odometry, maps,
+# paths): differences of two finite coordinates near 1e308 overflow to inf (a fuzzed path crashed the
+# leader), and no robot of this project travels 1000 km. [m]
+MAX_COORD = 1.0e6
+
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
     """Wrap an angle [rad] to (-pi, pi]."""
