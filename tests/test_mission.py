@@ -5,11 +5,11 @@ controllers' control barrier) and the tests check their summary.json: goal reach
 collisions; door_opens: the later waypoint through the door (Fig. 4); door_risky_short (Fig. 3 c/f
 on a smaller floor, office_door_closed_short: the full door_risky takes ~7 min of wall time): the
 threshold-0.1 plan through the mapped-open door, the replan in front of the closed door, the goal by
-the side corridor; both: the MD-EKF not grossly over-confident, nees_below_upper_fraction >=
-NEES_FLOOR (steps at or below the one-run 95 % chi-square upper bound). Issue 7's goal is 0.9 per
-run; it is NOT asserted because the shipped md_ekf misses it in about one run in three (below), and a
-test that fails that often on unchanged code blocks every submission. The full door_risky is in
-tests/mission_door_risky.py, not collected (~7 min wall).
+the side corridor; the MD-EKF not over-confident: nees_below_upper_fraction (steps at or below the
+one-run 95 % chi-square upper bound) >= NEES_GOAL, issue 7's 0.9, for door_risky_short (every
+recorded run since session 7: 0.962-0.996), >= NEES_FLOOR only for door_opens, which misses the goal
+in about one run in eight to fourteen (below): a test that fails that often on unchanged code blocks
+every submission. The full door_risky is in tests/mission_door_risky.py, not collected (~7 min wall).
 """
 from __future__ import annotations
 
@@ -34,15 +34,17 @@ REPLAN_NEAR = 6.0         # "in front of the door": the dead end is seen 4 m bef
 # at 95.0 % where its run had 88.6 %; schmidt, the consider filter, gives 78 % on one recording).
 # NEES_FLOOR only guards against the gross over-confidence of the paper's update (0.18 in session 2,
 # 0.40-0.60 in session 7); it is below every run of the shipped filter so far (min 0.672).
+# door_opens in sessions 13-14: 0.942, 0.721, 0.956, 0.917, 0.972, 0.975, then 0.969, 0.926, 0.947,
+# 0.966, 0.950, 0.994, 0.969, 0.961 (13 of 14 >= 0.9); door_risky_short 0.962-0.996 in every run.
 NEES_GOAL = 0.9
 NEES_FLOOR = 0.5
 
 
-def check_nees(summary: dict) -> None:
+def check_nees(summary: dict, floor: float = NEES_FLOOR) -> None:
     fraction = summary['nees_below_upper_fraction']
     print(f"{summary['scenario']}: NEES <= upper on {fraction:.3f} of the steps (issue 7's goal {NEES_GOAL}: "
-          f"{'met' if fraction >= NEES_GOAL else 'NOT met'})")
-    assert fraction >= NEES_FLOOR, fraction
+          f"{'met' if fraction >= NEES_GOAL else 'NOT met'}; asserted >= {floor})")
+    assert fraction >= floor, fraction
 
 
 def test_door_opens_takes_a_later_waypoint_through_the_door(spawn, tmp_path):
@@ -80,7 +82,7 @@ def test_door_risky_short_replans_in_front_of_the_closed_door(spawn, tmp_path):
             summary['replan_points']
     assert summary['door_distance_m']['door'] > 0.5            # the leader never reached the closed door's plane
     assert summary['path_length_m'] > SHORT_DOOR_ROUTE + 4.0    # the goal by the longer side corridor
-    check_nees(summary)
+    check_nees(summary, NEES_GOAL)
 
 
 GLOBAL_PATH = re.compile(r'global path: \d+ points, ([0-9.]+) m, threshold ([0-9.]+)')
