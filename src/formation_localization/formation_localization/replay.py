@@ -326,6 +326,10 @@ def _config_from_args(args: argparse.Namespace, rec: Recording) -> tuple[Pipelin
             if isinstance(section, dict):
                 params.update(section.get('ros__parameters', {}))
     robots = ([r for r in args.robots.split(',') if r] or list(params.get('robots', [])) or rec.robots)
+    unknown = [r for r in robots if r not in rec.truth]
+    if unknown:  # e.g. the shipped md_ekf.yaml's three robots on a 2-robot recording
+        raise ValueError(f'no ground truth of {", ".join(unknown)} in the recording (it has {", ".join(rec.robots)}); '
+                         'pass --robots')
     if args.initial_poses:
         poses = np.array([float(v) for v in args.initial_poses.split(',')]).reshape(-1, 3)
     else:
@@ -387,7 +391,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f'{write_subset(args.mcap, args.write_subset, args.until)} messages -> {args.write_subset}')
         return 0
     rec = read_recording(args.mcap)
-    config, robots = _config_from_args(args, rec)
+    try:
+        config, robots = _config_from_args(args, rec)
+    except ValueError as exc:
+        print(f'replay: {exc}', file=sys.stderr)
+        return 2
     dim = 3 * len(robots)
     sensors = {s for s in args.sensors.split(',') if s} or None
     report = {'mcap': args.mcap, 'robots': robots, 'dim': dim, 'live': summarise(live_samples(rec, robots), dim),

@@ -80,3 +80,11 @@ def test_map_params_override_keeps_the_covariance_and_checks_the_shape(recording
     assert [s['nees'] for s in other] != [s['nees'] for s in plain]
     with pytest.raises(ValueError, match='map_params has shape'):
         replay.with_map_params(recorded, recorded.features.params[:-1])
+
+
+def test_robots_without_ground_truth_stop_the_replay_with_one_line(capsys):
+    # the shipped params' three robots on a recording of fewer (here: a robot the fixture lacks)
+    assert replay.main(['--mcap', FIXTURE, '--params-file', PARAMS, '--robots', 'robot0,robot7']) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('replay: no ground truth of robot7 in the recording (it has robot0, robot1, robot2)')
+    assert err.count('\n') == 1
