@@ -3,7 +3,11 @@ md_ekf:
   ros__parameters:
     robots: [robot0, robot1, robot2]     # leader first
     filter: md_ekf                       # ekf | md_ekf | schmidt
-    md_variant: consider                 # consider | previous_noise | augmented | paper | regularised (README)
+    # consider | previous_noise | augmented | paper | regularised (README). previous_noise since session 14:
+    # 100 of 100 map draws of a door_opens recording pass (consider: 94), and 2- and 5-robot recordings
+    # replay at 91.0 / 93.5 % of the steps <= upper (consider: 77.1 / 79.5 %). consider is the variant
+    # that is exact in the linear limit (test_filters_equations.py); live, it was over-confident.
+    md_variant: previous_noise
     ic_probability: 0.99                 # individual compatibility gate [1]
     jc_probability: 0.99                 # joint compatibility gate [1]
     # initial absolute poses in map, [x, y, yaw] per robot [m, m, rad] (office_door start, 1.5 m wedge)

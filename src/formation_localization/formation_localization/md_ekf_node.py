@@ -41,7 +41,7 @@ WARN_THROTTLE = 5.0  # [s]
 DEFAULTS = {
     'robots': ['robot0', 'robot1', 'robot2'],
     'filter': 'md_ekf',
-    'md_variant': 'consider',
+    'md_variant': 'previous_noise',  # config/md_ekf.yaml: why not consider
     'ic_probability': 0.99,
     'jc_probability': 0.99,
     'initial_poses': [0.0] * 9,
