@@ -62,14 +62,16 @@ def _yaw(q) -> float:
     return 2.0 * math.atan2(q.z, q.w)
 
 
+def message_class(schema_name: str) -> type:
+    """Return the ROS 2 message class of an MCAP schema name ('pkg/msg/Type', or 'pkg/Type' as the recorder writes)."""
+    pkg, _, cls = schema_name.partition('/msg/') if '/msg/' in schema_name else schema_name.partition('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), cls)
+
+
 def read_recording(path: str) -> Recording:
     """Read and deserialise the topics the leader uses (plus ground truth and the live state)."""
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
-
-    def get_message(name: str) -> type:
-        pkg, _, cls = name.partition('/msg/') if '/msg/' in name else name.partition('/')
-        return getattr(importlib.import_module(f'{pkg}.msg'), cls)
 
     rec = Recording()
     truth: dict[str, list] = {}
@@ -84,7 +86,7 @@ def read_recording(path: str) -> Recording:
             if not wanted or schema is None:
                 continue
             if schema.name not in types:
-                types[schema.name] = get_message(schema.name)
+                types[schema.name] = message_class(schema.name)
             msg = deserialize_message(message.data, types[schema.name])
             t = message.log_time * 1e-9
             if topic == '/clock':

@@ -18,7 +18,6 @@ for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_var, '1')
 
 import argparse  # noqa: E402
-import importlib  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
@@ -35,13 +34,14 @@ def read_inputs(path: str) -> list[tuple[str, object]]:
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
 
+    from formation_localization.replay import message_class
+
     types: dict[str, type] = {}
     out = []
     with open(path, 'rb') as fh:
         for schema, channel, message in make_reader(fh).iter_messages(topics=list(TOPICS), log_time_order=True):
             if schema.name not in types:
-                pkg, _, cls = schema.name.partition('/msg/') if '/msg/' in schema.name else schema.name.partition('/')
-                types[schema.name] = getattr(importlib.import_module(f'{pkg}.msg'), cls)
+                types[schema.name] = message_class(schema.name)
             out.append((channel.topic, deserialize_message(message.data, types[schema.name])))
     return out
 
