@@ -5,8 +5,10 @@ is at or below the NEES bound on 76.6 % of the steps, below NEES_FRACTION. Sessi
 in 4, a follower-follower collision at t = 13.4 s in 1; NEES fraction 0.42-0.93 (1 of 4 >= 0.9; README
 "Reliability"). Session 9 (md_ekf's cross-covariances), 5 runs: NEES 0.927, 0.978, 0.953, 0.967, 0.871, goal in 3;
 two stands to the 200 s limit: the leader 2.0 m before the goal, and the door-mouth deadlock (leader
-and robot1 facing each other 0.63 m apart at the door; README "Reliability"). Run it by hand
-with `pytest tests/mission_faults.py -k loss` (~2-4 min).
+and robot1 facing each other 0.63 m apart at the door; README "Reliability"). Session 15, with the
+guard braking on the arc and while the base brakes (before it: 2 jamb contacts in 5 runs): goal with
+0 collisions in 4 of 4, NEES 0.873, 0.849, 0.978, 0.925. Run it by hand with
+`pytest tests/mission_faults.py -k loss` (~2-4 min).
 
 Killed nodes are tested by tests/test_faults.py (collected; it does not need the mission to reach
 its goal). This file needs a mission that completes and an MD-EKF consistent live; rename it to

@@ -22,7 +22,7 @@ from sensor_msgs.msg import LaserScan
 from formation_control.core import se2
 from formation_control.core.give_way import give_way_force, path_ahead
 from formation_control.core.recovery import RecoveryParams, StuckMonitor
-from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command,
+from formation_control.core.safety import (GuardState, base_speed, carry_points, disc_outline, guard_command,
                                            integrate_commands, pose_at_stamp, scan_geometry_ok, scan_to_points,
                                            teammate_sigma, without_teammates)
 from formation_control.core.spring_damper import Formation, MovingMemory, cap_norm, follower_step, moving_points
@@ -297,7 +297,8 @@ class FollowerNode(Node):
             index, state.poses, self._velocities, self._frame_omega, self._shape, column, points,
             self._cmd, self._u, self._blend, self._dt, self._params, moving, self._frame, self._trail.track(),
             np.concatenate([points, sight]), self._give_way_force(state.poses, index, now), recovering)
-        v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard)
+        v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard,
+                                             base_speed(self._cmd_hist, now, self._guard.decel))
         # Last line of defence: whatever the controller returned, never publish beyond the limits.
         v_safe = float(np.clip(v, -self._params.v_reverse_max, self._params.v_max))
         w_safe = float(np.clip(w, -self._params.omega_max, self._params.omega_max))

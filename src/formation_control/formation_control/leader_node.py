@@ -25,7 +25,7 @@ from sensor_msgs.msg import LaserScan
 from formation_control.core import se2
 from formation_control.core.give_way import path_ahead, resample
 from formation_control.core.leader_strategy import LeaderParams, carrot_point, leader_step, passing_monitor
-from formation_control.core.safety import (GuardState, carry_points, disc_outline, guard_command,
+from formation_control.core.safety import (GuardState, base_speed, carry_points, disc_outline, guard_command,
                                            integrate_commands, pose_at_stamp, scan_geometry_ok, scan_to_points,
                                            passing_distance, teammate_sigma, without_teammates)
 from formation_control.core.spring_damper import Formation, MovingMemory, admissible_shape_error, moving_points
@@ -284,7 +284,8 @@ class LeaderNode(Node):
         v, w, reached, clamped, self._u = leader_step(self._path, state.poses[0], self._shape_err, points,
                                                       self._cmd, self._u, self._dt, self._leader, self._params,
                                                       moving, state.poses[1:, :2] if passing else None, mate_need)
-        v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard)
+        v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard,
+                                             base_speed(self._cmd_hist, now, self._guard.decel))
         v_safe = float(np.clip(v, -self._params.v_reverse_max, self._params.v_max))
         w_safe = float(np.clip(w, -self._params.omega_max, self._params.omega_max))
         clamped = clamped or v_safe != v or w_safe != w

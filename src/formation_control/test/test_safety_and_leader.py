@@ -183,10 +183,11 @@ def test_guard_caps_the_speed_so_the_base_can_stop_in_time():
     base can stop from in 0.35 m; the braking cap allows 0.54 m/s. A decel-limited robot that follows the
     guarded command from full speed stops short of the wall whenever it first sees it."""
     wall = np.array([[G.robot_radius + 0.45, 0.0]])
-    v, _, state, _ = safety.guard_command(0.65, 0.0, wall, G)
-    cap = safety.braking_speed(0.45 - G.d_stop, G.decel, G.latency)
+    v, _, state, clearance = safety.guard_command(0.65, 0.0, wall, G)
+    assert 0.45 - G.arc_step - 1e-9 <= clearance <= 0.45        # the arc's clearance: sampled every arc_step
+    cap = safety.braking_speed(clearance - G.d_stop, G.decel, G.latency)
     assert state == safety.GuardState.SLOW and v == pytest.approx(cap) and v < 0.65 * 0.875
-    assert v * G.latency + v ** 2 / (2 * G.decel) == pytest.approx(0.45 - G.d_stop)
+    assert v * G.latency + v ** 2 / (2 * G.decel) == pytest.approx(clearance - G.d_stop)
     assert safety.braking_speed(0.0, G.decel, G.latency) == 0.0
     dt = 0.01
     for start in (0.8, 1.0, 1.5, 3.0):                 # clearance at which the robot, at 0.7 m/s, first sees it
@@ -275,3 +276,41 @@ def test_the_leader_passes_only_after_standing_for_pass_wait():
 def test_passing_distance_is_the_band_half_width_plus_the_disc():
     assert safety.passing_distance(G, np.array([0.4, 0.5])) == pytest.approx(
         G.robot_radius + G.side_margin + np.array([0.4, 0.5]))
+
+
+def test_base_speed_follows_the_commands_at_the_acceleration_limit():
+    """Known answers of the sim's ramp (|dv/dt| <= 0.5 m/s^2): braking from 0.6 m/s for 0.4 s leaves 0.4 m/s."""
+    assert safety.base_speed([], 1.0, 0.5) == 0.0
+    assert safety.base_speed([(0.0, 0.6, 0.0), (0.1, 0.0, 0.0)], 0.5, 0.5) == pytest.approx(0.4)
+    assert safety.base_speed([(0.0, 0.0, 0.0), (0.1, 0.6, 0.0)], 0.5, 0.5) == pytest.approx(0.2)
+    assert safety.base_speed([(0.0, 0.6, 0.0), (0.1, 0.0, 0.0)], 5.0, 0.5) == 0.0       # at rest, no overshoot
+    ramp = [(0.1 * k, 0.7 if k < 10 else 0.3, 0.0) for k in range(15)]                # 0.7 m/s, then 0.3 from 1 s
+    assert safety.base_speed(ramp, 1.5, 0.5) == pytest.approx(0.45)
+
+
+def test_guard_caps_the_speed_on_the_arc_it_drives():
+    """A jamb beside the straight band but on the arc of a right turn: the robot must be able to stop on
+    that arc (the straight clearance alone set no braking cap: inf)."""
+    jamb = np.array([[0.6, -0.48]])
+    v, omega = 0.7, -0.5
+    arc = safety.arc_clearance(jamb, v, omega, G)
+    assert np.isinf(safety.directional_clearance(jamb, 1.0, G)) and G.arc_slow < arc < 0.55
+    v_out, _, state, clearance = safety.guard_command(v, omega, jamb, G)
+    assert clearance == arc and state == safety.GuardState.SLOW
+    assert v_out == pytest.approx(safety.braking_speed(arc - G.d_stop, G.decel, G.latency)) and v_out < 0.6
+
+
+def test_a_braking_base_does_not_turn_into_the_jamb_it_coasts_past():
+    """Commanded to stop and turn right on the spot at 0.45 m/s: the base still covers 0.2 m, and the
+    right turn's arc meets the jamb within it; the guard keeps a turn whose arc clears the coast.
+    Standing, or without the base's speed, the turn on the spot is untouched."""
+    jamb = np.array([[0.3, -0.46]])
+    v_base, omega = 0.45, -0.7
+    need = v_base * G.latency + v_base ** 2 / (2 * G.decel) + G.d_stop
+    assert safety.arc_clearance(jamb, v_base, omega, G) < need
+    _, omega_out, _, _ = safety.guard_command(0.0, omega, jamb, G, v_base)
+    assert omega_out != omega and safety.arc_clearance(jamb, v_base, omega_out, G) >= need
+    assert safety.guard_command(0.0, omega, jamb, G, 0.0)[1] == omega
+    assert safety.guard_command(0.0, omega, jamb, G)[1] == omega
+    # Nothing on the coast's arc: the turn stays.
+    assert safety.guard_command(0.0, omega, np.array([[3.0, 0.0]]), G, v_base)[1] == omega

@@ -24,7 +24,6 @@ from std_msgs.msg import Header
 
 from formation_localization.conversions import observations_from_msg
 from formation_control.core.se2 import MAX_COORD
-from formation_planning.core.grid import GridSpec
 from formation_planning.core.local_planner import LocalParams, LocalPlanner
 from formation_planning.core.progress import ProgressWatch
 from formation_planning.core.rasterise import covariance_factor
@@ -290,20 +289,16 @@ class LocalPlannerNode(Node):
             self.request_replan()
 
     def request_replan(self) -> None:
-        """Publish the observed memory (map frame, cropped to seen cells), then a replan request."""
+        """Publish the observed memory (LocalPlanner.observed_memory), then a replan request."""
         now_s = self.get_clock().now().nanoseconds * 1e-9  # ROS (sim) time [s]
-        mem, grid = self.planner.memory, self.planner.memory_grid
-        if now_s - self.last_replan < self.replan_cooldown or mem is None or grid is None:
+        if now_s - self.last_replan < self.replan_cooldown or self.planner.memory is None:
             return
         self.last_replan = now_s
-        rows, cols = np.nonzero(np.isfinite(mem))
-        if rows.size:
-            r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
-            crop = mem[r0:r1, c0:c1]
-            sub = GridSpec(grid.origin_x + c0 * grid.resolution, grid.origin_y + r0 * grid.resolution,
-                           grid.resolution, int(c1 - c0), int(r1 - r0))
+        observed = self.planner.observed_memory()
+        if observed is not None:
             header = Header(frame_id='map', stamp=self.get_clock().now().to_msg())
-            self.observed_pub.publish(risk_map_msg(crop, np.zeros_like(crop), sub, self.planner.p.samples, header))
+            risk, grid = observed
+            self.observed_pub.publish(risk_map_msg(risk, np.zeros_like(risk), grid, self.planner.p.samples, header))
         self.replan_pub.publish(Header(frame_id='map', stamp=self.get_clock().now().to_msg()))
         self.stats['replan_requests'] += 1
 

@@ -210,3 +210,33 @@ def test_the_path_keeps_off_a_teammate_and_no_target_is_next_to_one():
     assert result.ok and np.min(np.hypot(*(lp.waypoints[result.target] - on_end[0]))) >= 0.9
     result = lp._plan(np.zeros(3), np.ones(lp.grid.shape), lp._local_xy, None, None)
     assert result.target == len(lp.waypoints) - 1   # no teammate: the furthest waypoint
+
+
+def test_the_observed_memory_is_sent_pooled_and_merges_as_the_full_one():
+    """A replan's observed memory, pooled to the prior's 0.17 m (x3 of 0.05 m), gives the global planner
+    the same merged map as the full 0.05 m crop, at a ninth of the cells."""
+    from formation_planning.core.global_planner import merge_observed
+    rng = np.random.default_rng(11)
+    lp = LocalPlanner(LocalParams())
+    prior_grid = GridSpec(-3.0, -2.0, 0.17, 80, 50)
+    prior = rng.uniform(0.0, 0.3, prior_grid.shape)
+    lp.set_prior(prior, prior_grid)
+    assert lp.observed_memory() is None                                    # no memory yet
+    lp._ensure_memory(np.zeros(3))
+    assert lp.observed_memory() is None                                    # nothing seen yet
+    seen = np.zeros(lp.memory.shape, dtype=bool)
+    seen[37:301, 55:412] = True
+    seen[rng.uniform(size=seen.shape) < 0.3] = False                       # holes: never-seen cells inside
+    lp.memory[seen] = rng.uniform(0.0, 1.0, int(seen.sum())).astype(np.float32)
+    pooled, pooled_grid = lp.observed_memory()
+    rows, cols = np.nonzero(seen)
+    g = lp.memory_grid
+    crop = lp.memory[rows.min():rows.max() + 1, cols.min():cols.max() + 1]
+    crop_grid = GridSpec(g.origin_x + cols.min() * g.resolution, g.origin_y + rows.min() * g.resolution,
+                         g.resolution, crop.shape[1], crop.shape[0])
+    assert pooled_grid.resolution == pytest.approx(0.15) and pooled.size * 8 < crop.size
+    assert (pooled_grid.origin_x, pooled_grid.origin_y) == (crop_grid.origin_x, crop_grid.origin_y)
+    merged_full = merge_observed(prior, prior_grid, crop, crop_grid)
+    merged_pooled = merge_observed(prior, prior_grid, pooled.astype(np.float32), pooled_grid)
+    assert np.array_equal(merged_full, merged_pooled)
+    assert not np.array_equal(merged_full, prior)                          # the observed cells did change it

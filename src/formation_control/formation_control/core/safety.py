@@ -7,7 +7,7 @@ smaller of: the distance the footprint (a disc of ``robot_radius``) can
 travel along the arc of the command (constant v, omega) before it touches a
 scan point (a follower swinging towards a wall while it turns is stopped),
 and the clearance in the straight band ahead (radius + ``side_margin``).
-The straight clearance also caps the speed at the braking speed: a robot that
+That clearance also caps the speed at the braking speed: a robot that
 can decelerate at ``decel`` and reacts after ``latency`` must come to rest
 ``d_stop`` before the obstacle (v tau + v^2 / 2a <= clearance - d_stop);
 the linear slow-down alone let a follower reach a wall at 0.65 m/s
@@ -15,7 +15,8 @@ the linear slow-down alone let a follower reach a wall at 0.65 m/s
 Reversing into space the scan does not cover (``rear_visible`` false: the
 SICK sees the front 180 deg only) is refused: translation stops. Turning in
 place is always allowed (the Pioneer 3-AT is skid-steer; its collision
-footprint is a disc).
+footprint is a disc), except while the base is still braking from a faster speed: then
+the turn must not sweep the coasting disc into a scan point (coast_omega).
 """
 from __future__ import annotations
 
@@ -128,14 +129,70 @@ def arc_clearance(points: np.ndarray, v: float, omega: float, params: GuardParam
     return float(s[rows[0]] - params.arc_step)  # the last free arc length
 
 
-def guard_command(v: float, omega: float, points: np.ndarray, params: GuardParams
-                  ) -> tuple[float, float, GuardState, float]:
+def base_speed(commands, now: float, accel: float) -> float:
+    """Return the base's forward speed [m/s] at ``now`` as its acceleration limit lets it follow the
+    commands sent ((time, v, omega), oldest first; none: standing).
+
+    Open-loop, as the base ramps (formation_sim: |dv/dt| <= max_linear_accel): the oldest command is
+    taken as reached (the history spans longer than a ramp from v_max to 0).
+    """
+    commands = list(commands)
+    if not commands:
+        return 0.0
+    v = float(commands[0][1])
+    for (t0, target, _), (t1, _, _) in zip(commands, commands[1:] + [(max(now, commands[-1][0]), 0.0, 0.0)]):
+        step = accel * max(float(t1) - float(t0), 0.0)
+        v += float(np.clip(float(target) - v, -step, step))
+    return v
+
+
+COAST_TURNS = (0.5, 0.0, -0.5, -1.0)  # coast_omega's fallbacks, fractions of the commanded turn [1]
+COAST_AWAY = 0.5  # coast_omega's turn away when none is commanded [rad/s]
+
+
+def coast_omega(v: float, omega: float, v_base: float, points: np.ndarray, params: GuardParams) -> float:
+    """Return the turn rate to command while the base, braking, still moves faster than the command v.
+
+    Slowing from v_base to v it covers v_base latency + (v_base^2 - v^2) / (2 decel) along the arc
+    of (v_base, omega) whatever is commanded. If that arc sweeps the disc into a scan point within
+    this distance plus d_stop, the turn steers the braking robot into it (a follower braking in a
+    door turned into the jamb: formation_sim, door_opens with lost and late observations, 0.007 m):
+    the first of omega x (1, 0.5, 0, -0.5, -1) (no turn commanded: 0, +-COAST_AWAY) whose arc keeps
+    that clearance, else the one with the most.
+    """
+    if not v_base > max(v, 0.0):
+        return omega
+    need = v_base * params.latency + (v_base ** 2 - max(v, 0.0) ** 2) / (2.0 * params.decel) + params.d_stop
+    candidates = [omega] + ([f * omega for f in COAST_TURNS] if omega != 0.0 else [COAST_AWAY, -COAST_AWAY])
+    best, best_clear = omega, -1.0
+    for candidate in candidates:
+        clear = arc_clearance(points, v_base, candidate, params)
+        if clear >= need:
+            return candidate
+        if clear > best_clear:
+            best, best_clear = candidate, clear
+    return best
+
+
+def guard_command(v: float, omega: float, points: np.ndarray, params: GuardParams,
+                  v_base: float | None = None) -> tuple[float, float, GuardState, float]:
     """Return (v, omega, state, clearance) after the guard; points (k,2) in the robot frame.
 
     Clearance: the smaller of directional_clearance (slowing from d_slow) and arc_clearance (slowing
-    from arc_slow), stop at d_stop; the straight clearance also caps |v| at braking_speed; reversing
-    without a rear view (rear_visible false) stops translation (clearance 0).
+    from arc_slow), stop at d_stop; the smaller also caps |v| at braking_speed; reversing
+    without a rear view (rear_visible false) stops translation (clearance 0). v_base [m/s]: the
+    base's speed now (base_speed); while it brakes towards the command, its turn rate is checked
+    against what it still covers (coast_omega; a turn on the spot is a turn on a coast then).
     """
+    v_out, omega_out, state, clearance = _guard_translation(v, omega, points, params)
+    if v_base is not None and v_base > max(v_out, 0.0):
+        omega_out = coast_omega(v_out, omega_out, v_base, points, params)
+    return v_out, omega_out, state, clearance
+
+
+def _guard_translation(v: float, omega: float, points: np.ndarray, params: GuardParams
+                       ) -> tuple[float, float, GuardState, float]:
+    """Return guard_command's (v, omega, state, clearance) without the braking base's turn check."""
     if v == 0.0:
         return v, omega, GuardState.CLEAR, float('inf')
     if v < 0.0 and not params.rear_visible:
@@ -149,8 +206,11 @@ def guard_command(v: float, omega: float, points: np.ndarray, params: GuardParam
     # jamb) must not throttle the robot, a turn swinging into a wall must still be stopped in time.
     scale = min(1.0, (straight - params.d_stop) / (params.d_slow - params.d_stop),
                 (arc - params.d_stop) / (params.arc_slow - params.d_stop))
-    if np.isfinite(straight):
-        scale = min(scale, braking_speed(straight - params.d_stop, params.decel, params.latency) / abs(v))
+    if np.isfinite(clearance):
+        # The robot moves along the arc, so it must be able to stop within the arc's clearance too: capped on
+        # the straight one only, a follower turning in a door had the jamb's clearance shrink twice as fast as
+        # it drove and coasted into it, braking (formation_sim, door_opens with late observations, 0.007 m).
+        scale = min(scale, braking_speed(clearance - params.d_stop, params.decel, params.latency) / abs(v))
     if scale < 1.0:
         return v * scale, omega, GuardState.SLOW, clearance
     return v, omega, GuardState.CLEAR, clearance

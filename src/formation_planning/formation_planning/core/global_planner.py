@@ -365,6 +365,28 @@ def plan_on_map(risk: np.ndarray, grid: GridSpec, start_xy: tuple[float, float],
     return PlanResult(False, f'unknown threshold mode {mode!r}')
 
 
+def max_pool(observed: np.ndarray, grid: GridSpec, factor: int) -> tuple[np.ndarray, GridSpec]:
+    """Return observed (h, w) (NaN = never seen) max-pooled over factor x factor cells from its [0, 0]
+    corner, and its grid: a block is the max of its known cells, NaN if none is known."""
+    obs = np.asarray(observed, dtype=float)
+    if factor <= 1:
+        return obs, grid
+    h, w = obs.shape
+    hp, wp = -(-h // factor) * factor, -(-w // factor) * factor
+    pad = np.full((hp, wp), np.nan)
+    pad[:h, :w] = obs
+    blocks = pad.reshape(hp // factor, factor, wp // factor, factor)
+    known = np.isfinite(blocks).any(axis=(1, 3))
+    pooled = np.where(known, np.nanmax(np.where(np.isfinite(blocks), blocks, -np.inf), axis=(1, 3)), np.nan)
+    return pooled, GridSpec(grid.origin_x, grid.origin_y, grid.resolution * factor, pooled.shape[1],
+                            pooled.shape[0])
+
+
+def pooling_factor(fine: float, coarse: float) -> int:
+    """Return how many cells of resolution fine [m] merge_observed pools into one of a coarse [m] map."""
+    return max(1, int(round(coarse / fine)))
+
+
 def merge_observed(prior: np.ndarray, prior_grid: GridSpec, observed: np.ndarray,
                    observed_grid: GridSpec) -> np.ndarray:
     """Return the prior risk (H, W) with cells overridden by observed risk where observed is known.
@@ -372,21 +394,11 @@ def merge_observed(prior: np.ndarray, prior_grid: GridSpec, observed: np.ndarray
     observed (h, w) uses NaN for never-seen cells; it is sampled at the prior's cell centres
     (nearest observed cell), so a finer local memory can update a coarser global map. Where
     several observed cells fall in one prior cell the centre one is used; to keep thin observed
-    obstacles (walls, a closed door) the observed grid is max-pooled to the prior resolution first.
+    obstacles (walls, a closed door) the observed grid is max-pooled to the prior resolution first
+    (max_pool; a map pooled so already is not pooled again).
     """
-    obs = np.asarray(observed, dtype=float)
-    f = max(1, int(round(prior_grid.resolution / observed_grid.resolution)))
-    if f > 1:
-        h, w = obs.shape
-        hp, wp = -(-h // f) * f, -(-w // f) * f
-        pad = np.full((hp, wp), np.nan)
-        pad[:h, :w] = obs
-        blocks = pad.reshape(hp // f, f, wp // f, f)
-        known = np.isfinite(blocks).any(axis=(1, 3))
-        pooled = np.where(known, np.nanmax(np.where(np.isfinite(blocks), blocks, -np.inf), axis=(1, 3)), np.nan)
-        obs = pooled
-        observed_grid = GridSpec(observed_grid.origin_x, observed_grid.origin_y, observed_grid.resolution * f,
-                                 obs.shape[1], obs.shape[0])
+    obs, observed_grid = max_pool(observed, observed_grid,
+                                  pooling_factor(observed_grid.resolution, prior_grid.resolution))
     r, c, inside = observed_grid.cell_of(prior_grid.centres())
     out = np.array(prior, dtype=float, copy=True)
     vals = np.full(out.shape, np.nan)

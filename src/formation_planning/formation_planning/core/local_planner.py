@@ -11,7 +11,7 @@ from scipy.sparse import csgraph
 
 from formation_localization.core.features import FeatureSet
 
-from formation_planning.core.global_planner import grid_graph, inflate
+from formation_planning.core.global_planner import grid_graph, inflate, max_pool, pooling_factor
 from formation_planning.core.grid import GridSpec, path_corners, path_cost, path_from_predecessors
 from formation_planning.core.rasterise import covariance_factor
 from formation_planning.core.risk_map import local_risk_map
@@ -400,6 +400,26 @@ class LocalPlanner:
             self.memory_grid = GridSpec.around(float(leader[0]), float(leader[1]), self.p.memory_size,
                                                self.p.memory_size, self.p.resolution)
         self.memory = np.full(self.memory_grid.shape, np.nan, dtype=np.float32)
+
+    def observed_memory(self) -> tuple[np.ndarray, GridSpec] | None:
+        """Return the memory cropped to its seen cells (NaN = never seen, map frame) for a replan, and its grid.
+
+        Max-pooled to the prior's resolution as the global planner's merge_observed would pool it
+        (same result): the loop's memory at 0.05 m was a RiskMap of up to ~16 MB per replan, and its
+        copies in serialisation and in the DDS history grew the node's memory by 13 % in a soak.
+        None before the memory exists or while nothing is seen.
+        """
+        if self.memory is None or self.memory_grid is None:
+            return None
+        grid = self.memory_grid
+        rows, cols = np.nonzero(np.isfinite(self.memory))
+        if rows.size == 0:
+            return None
+        r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+        sub = GridSpec(grid.origin_x + c0 * grid.resolution, grid.origin_y + r0 * grid.resolution,
+                       grid.resolution, int(c1 - c0), int(r1 - r0))
+        factor = 1 if self.prior is None else pooling_factor(grid.resolution, self.prior[1].resolution)
+        return max_pool(self.memory[r0:r1, c0:c1], sub, factor)
 
     def _lookup(self, values: np.ndarray, grid: GridSpec, xy: np.ndarray, fill: float) -> np.ndarray:
         """Return values at points xy (N, 2) by nearest cell, fill outside."""
