@@ -36,14 +36,18 @@ REPLAN_NEAR = 6.0         # "in front of the door": the dead end is seen 4 m bef
 # 0.40-0.60 in session 7); it is below every run of the shipped filter so far (min 0.672).
 # door_opens in sessions 13-14: 0.942, 0.721, 0.956, 0.917, 0.972, 0.975, then 0.969, 0.926, 0.947,
 # 0.966, 0.950, 0.994, 0.969, 0.961 (13 of 14 >= 0.9); door_risky_short 0.962-0.996 in every run.
+# Session 15 (previous_noise): door_opens 0.963 on a quiet machine; next to a 5-robot soak (load
+# average ~12) 0.968, 0.697 (with 3 dead-end replans), 0.978, 0.949.
 NEES_GOAL = 0.9
 NEES_FLOOR = 0.5
 
 
 def check_nees(summary: dict, floor: float = NEES_FLOOR) -> None:
     fraction = summary['nees_below_upper_fraction']
+    batches = summary.get('md_ekf_batches') or {}
     print(f"{summary['scenario']}: NEES <= upper on {fraction:.3f} of the steps (issue 7's goal {NEES_GOAL}: "
-          f"{'met' if fraction >= NEES_GOAL else 'NOT met'}; asserted >= {floor})")
+          f"{'met' if fraction >= NEES_GOAL else 'NOT met'}; asserted >= {floor}); md_ekf cycles on complete "
+          f"batches {batches.get('complete')}, at the gather deadline {batches.get('incomplete')}")
     assert fraction >= floor, fraction
 
 
@@ -68,6 +72,7 @@ def test_door_opens_reports_timing_and_consistency(spawn, tmp_path):
     check_nees(summary)
     assert summary['position_rmse_m'] < 0.5               # localized, not lost (measured 0.07-0.15 m)
     assert summary['messages_dropped'] == 0
+    assert summary['md_ekf_batches']['complete'] > 100    # md_ekf's batch counts reach the summary
 
 
 def test_door_risky_short_replans_in_front_of_the_closed_door(spawn, tmp_path):

@@ -118,6 +118,7 @@ def test_batch_waits_for_every_laser_of_a_robot_and_uses_both():
     res = pipe.process(1.5)
     assert res.missing_sensors == ['robot1/scan_hokuyo'] and res.observations == 5
     assert pipe.rejected['stamp_old'] == 0
+    assert pipe.batch_counts == {'complete': 2, 'incomplete': 1}  # the third went at its deadline
 
 
 def test_robot_status_names_never_seen_and_stale_robots():

@@ -104,6 +104,7 @@ class LeaderPipeline:
         self.filter: FormationFilter | None = None
         self.map: StochasticMap | None = None
         self.rejected: Counter = Counter()
+        self.batch_counts: Counter = Counter()  # cycles run on complete / incomplete batches (process)
         self.last_update: float | None = None
         self._odom: list[deque] = [deque(maxlen=ODOM_HISTORY) for _ in range(m)]
         # REP 105: each robot's odom frame starts at its initial pose, so the first prediction
@@ -309,6 +310,10 @@ class LeaderPipeline:
         t0 = time.perf_counter()
         m = len(self.config.robot_ids)
         missing = [self.config.robot_ids[i] for i in range(m) if i not in batch['obs']]
+        # Processed at its deadline with a sensor it waited for absent (late or lost): counted, as the
+        # consistency of the update depends on it (a diagnostic value and a summary field).
+        late = any(self.expected_sensors(i, stamp) - set(batch['obs'].get(i, {})) for i in range(m))
+        self.batch_counts['incomplete' if late else 'complete'] += 1
         missing_sensors = [f'{self.config.robot_ids[i]}/{sn}' for i in range(m) if i in batch['obs']
                            for sn in sorted(self._sensors[i] - set(batch['obs'][i]))]
         per_robot, offset, group = self._gather(batch['obs'])
