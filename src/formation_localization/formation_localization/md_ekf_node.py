@@ -315,7 +315,7 @@ class MdEkfNode(Node):
                            'fused_features': str(len(res.fused.features))})
             values.update({f'time_{k}_ms': f'{v:.3f}' for k, v in res.timings_ms.items()})
         values.update({f'rejected_{k}': str(v) for k, v in sorted(self.pipeline.rejected.items())})
-        values.update({f'batches_{k}': str(self.pipeline.batch_counts[k]) for k in ('complete', 'incomplete')})
+        values.update({f'batches_{k}': str(self.pipeline.batch_counts[k]) for k in ('complete', 'incomplete', 'odometry_behind')})
         status = self.pipeline.robot_status(self._now())
         values.update({f'observations_{r}': v for r, v in status.items()})
         absent = [f'{r} ({v})' for r, v in status.items() if v != 'ok']

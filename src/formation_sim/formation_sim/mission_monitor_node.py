@@ -474,7 +474,8 @@ class MissionMonitor(Node):
                             self.stage_ms[key[5:-3]].append(float(value))
                     if 'batches_incomplete' in values:
                         self.md_batches = {'complete': int(values['batches_complete']),
-                                           'incomplete': int(values['batches_incomplete'])}
+                                           'incomplete': int(values['batches_incomplete']),
+                                           'odometry_behind': int(values.get('batches_odometry_behind', 0))}
                 if 'cycle_ms_median' in values and 'local' in status.name:
                     self.local_cycle = {'median': float(values['cycle_ms_median']),
                                         'p99': float(values['cycle_ms_p99'])}

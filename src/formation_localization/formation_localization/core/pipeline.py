@@ -26,6 +26,7 @@ from formation_localization.core.fusion import FusedView, fuse_features
 from formation_localization.core.range_offset import fit_to_covariances, offset_gains
 from formation_localization.core.validation import InputError, check_robot, check_stamp, checked_map
 
+ODOM_STAMP_SLACK = 1e-6  # [s] an odometry stamp this close to a batch's counts as the batch's
 ODOM_HISTORY = 200  # odometry poses kept per robot [1]
 
 
@@ -314,6 +315,8 @@ class LeaderPipeline:
         # consistency of the update depends on it (a diagnostic value and a summary field).
         late = any(self.expected_sensors(i, stamp) - set(batch['obs'].get(i, {})) for i in range(m))
         self.batch_counts['incomplete' if late else 'complete'] += 1
+        if any(not h or h[-1][0] < stamp - ODOM_STAMP_SLACK for h in self._odom):
+            self.batch_counts['odometry_behind'] += 1  # predicted to an older odometry than the scan's
         missing_sensors = [f'{self.config.robot_ids[i]}/{sn}' for i in range(m) if i in batch['obs']
                            for sn in sorted(self._sensors[i] - set(batch['obs'][i]))]
         per_robot, offset, group = self._gather(batch['obs'])
