@@ -118,7 +118,15 @@ def test_batch_waits_for_every_laser_of_a_robot_and_uses_both():
     res = pipe.process(1.5)
     assert res.missing_sensors == ['robot1/scan_hokuyo'] and res.observations == 5
     assert pipe.rejected['stamp_old'] == 0
-    assert pipe.batch_counts == {'complete': 2, 'incomplete': 1}  # the third went at its deadline
+    # the third went at its deadline; the only odometry is at t = 0, older than every batch's stamp
+    assert pipe.batch_counts == {'complete': 2, 'incomplete': 1, 'odometry_behind': 3}
+    for r in ROBOTS:                                        # odometry of the next stamp: not behind
+        assert pipe.add_odometry(r, 1.75, np.zeros(3)) == ''
+    pipe.add_observations('robot0', 1.75, leader, now=1.75, sensor='scan')
+    pipe.add_observations('robot1', 1.75, _obs(follower_room[:2]), now=1.75, sensor='scan')
+    pipe.add_observations('robot1', 1.75, _obs(follower_room[2:]), now=1.75, sensor='scan_hokuyo')
+    assert pipe.ready_batches(now=1.75) == [1.75] and pipe.process(1.75).observations == 7
+    assert pipe.batch_counts == {'complete': 3, 'incomplete': 1, 'odometry_behind': 3}
 
 
 def test_robot_status_names_never_seen_and_stale_robots():
