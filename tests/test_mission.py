@@ -36,7 +36,7 @@ REPLAN_NEAR = 6.0         # "in front of the door": the dead end is seen 4 m bef
 # 0.40-0.60 in session 7); it is below every run of the shipped filter so far (min 0.672).
 # door_opens in sessions 13-14: 0.942, 0.721, 0.956, 0.917, 0.972, 0.975, then 0.969, 0.926, 0.947,
 # 0.966, 0.950, 0.994, 0.969, 0.961 (13 of 14 >= 0.9); door_risky_short 0.962-0.996 in every run.
-# Session 15 (previous_noise): door_opens 0.963 on a quiet machine; next to a 5-robot soak (load
+# Session 15 (previous_noise): door_opens 0.963, 0.964, 0.976 on a quiet machine; next to a 5-robot soak (load
 # average ~12; lockstep: the load changes the trajectory) 0.968, 0.697 (with 3 dead-end replans),
 # 0.978, 0.949, 0.989, 0.629, 0.486 (below this floor), 0.967; a recorded one, 0.554, replays to the
 # same md_ekf failure while schmidt passes (formation_localization README, "Session 15").
