@@ -7,7 +7,7 @@ in 4, a follower-follower collision at t = 13.4 s in 1; NEES fraction 0.42-0.93 
 two stands to the 200 s limit: the leader 2.0 m before the goal, and the door-mouth deadlock (leader
 and robot1 facing each other 0.63 m apart at the door; README "Reliability"). Session 15, with the
 guard braking on the arc and while the base brakes (before it: 2 jamb contacts in 5 runs): goal with
-0 collisions in 4 of 4, NEES 0.873, 0.849, 0.978, 0.925. Run it by hand with
+0 collisions in 6 of 6, NEES 0.873, 0.849, 0.978, 0.925, 0.960, 0.907 (passed 4 of 6). Run it by hand with
 `pytest tests/mission_faults.py -k loss` (~2-4 min).
 
 Killed nodes are tested by tests/test_faults.py (collected; it does not need the mission to reach
