@@ -28,7 +28,7 @@ from formation_control.core import formation_model as fm
 from formation_localization.conversions import feature_msgs_from_set, pose2d_msg, stochastic_map_from_msg
 from formation_localization.core.filters import FILTERS, MD_VARIANTS
 from formation_localization.core.checkpoint import load_checkpoint, save_checkpoint
-from formation_localization.core.pipeline import LeaderPipeline, PipelineConfig
+from formation_localization.core.pipeline import BATCH_KINDS, LeaderPipeline, PipelineConfig
 from formation_localization.core.validation import InputError, observation_features, odometry_pose
 
 SENSOR_QOS = qos_profile_sensor_data  # observations and odometry: best effort, keep last 5
@@ -315,7 +315,7 @@ class MdEkfNode(Node):
                            'fused_features': str(len(res.fused.features))})
             values.update({f'time_{k}_ms': f'{v:.3f}' for k, v in res.timings_ms.items()})
         values.update({f'rejected_{k}': str(v) for k, v in sorted(self.pipeline.rejected.items())})
-        values.update({f'batches_{k}': str(self.pipeline.batch_counts[k]) for k in ('complete', 'incomplete', 'odometry_behind')})
+        values.update({f'batches_{k}': str(self.pipeline.batch_counts[k]) for k in BATCH_KINDS})
         status = self.pipeline.robot_status(self._now())
         values.update({f'observations_{r}': v for r, v in status.items()})
         absent = [f'{r} ({v})' for r, v in status.items() if v != 'ok']

@@ -182,7 +182,7 @@ class MissionMonitor(Node):
         self.diag_cycle_ms: list[float] = []
         self.stage_ms: dict[str, list[float]] = collections.defaultdict(list)
         self.local_cycle = {'median': None, 'p99': None}
-        self.md_batches = {'complete': None, 'incomplete': None}  # md_ekf's cycles on complete / late batches
+        self.md_batches: dict[str, int] = {}  # md_ekf's batches_<kind> cycle counts (its last diagnostics)
         self.scan_stamps: set[float] = set()
         self.state_stamps: set[float] = set()
         self.diag_dropped = 0
@@ -472,10 +472,9 @@ class MissionMonitor(Node):
                     for key, value in values.items():
                         if key.startswith('time_') and key.endswith('_ms'):
                             self.stage_ms[key[5:-3]].append(float(value))
-                    if 'batches_incomplete' in values:
-                        self.md_batches = {'complete': int(values['batches_complete']),
-                                           'incomplete': int(values['batches_incomplete']),
-                                           'odometry_behind': int(values.get('batches_odometry_behind', 0))}
+                    batches = {key[8:]: int(value) for key, value in values.items() if key.startswith('batches_')}
+                    if batches:
+                        self.md_batches = batches
                 if 'cycle_ms_median' in values and 'local' in status.name:
                     self.local_cycle = {'median': float(values['cycle_ms_median']),
                                         'p99': float(values['cycle_ms_p99'])}
@@ -579,7 +578,8 @@ class MissionMonitor(Node):
                                 ('scan_to_last_observation', self.scan_to_observations_ms),
                                 ('last_observation_to_state', self.observations_to_state_ms),
                                 ('state_to_local_map', self.state_to_map_ms))},
-            'md_ekf_stage_ms': stage, 'md_ekf_batches': self.md_batches, 'local_planner_cycle_ms': self.local_cycle,
+            'md_ekf_stage_ms': stage, 'md_ekf_batches': self.md_batches,
+            'local_planner_cycle_ms': self.local_cycle,
             # compute only (no extraction, no DDS): md_ekf's whole update plus the local planner's cycle
             'leader_compute_ms': {
                 'median': (stage['total']['median'] + self.local_cycle['median'])

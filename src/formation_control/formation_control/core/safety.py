@@ -140,8 +140,9 @@ def base_speed(commands, now: float, accel: float) -> float:
     if not commands:
         return 0.0
     v = float(commands[0][1])
-    for (t0, target, _), (t1, _, _) in zip(commands, commands[1:] + [(max(now, commands[-1][0]), 0.0, 0.0)]):
-        step = accel * max(float(t1) - float(t0), 0.0)
+    ends = [float(c[0]) for c in commands[1:]] + [max(float(now), float(commands[-1][0]))]  # each holds until
+    for (t0, target, _), t1 in zip(commands, ends):
+        step = accel * max(t1 - float(t0), 0.0)
         v += float(np.clip(float(target) - v, -step, step))
     return v
 
@@ -185,7 +186,7 @@ def guard_command(v: float, omega: float, points: np.ndarray, params: GuardParam
     against what it still covers (coast_omega; a turn on the spot is a turn on a coast then).
     """
     v_out, omega_out, state, clearance = _guard_translation(v, omega, points, params)
-    if v_base is not None and v_base > max(v_out, 0.0):
+    if v_base is not None:
         omega_out = coast_omega(v_out, omega_out, v_base, points, params)
     return v_out, omega_out, state, clearance
 

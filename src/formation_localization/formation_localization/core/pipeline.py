@@ -26,6 +26,7 @@ from formation_localization.core.fusion import FusedView, fuse_features
 from formation_localization.core.range_offset import fit_to_covariances, offset_gains
 from formation_localization.core.validation import InputError, check_robot, check_stamp, checked_map
 
+BATCH_KINDS = ('complete', 'incomplete', 'odometry_behind')  # LeaderPipeline.batch_counts' keys
 ODOM_STAMP_SLACK = 1e-6  # [s] an odometry stamp this close to a batch's counts as the batch's
 ODOM_HISTORY = 200  # odometry poses kept per robot [1]
 
@@ -105,7 +106,7 @@ class LeaderPipeline:
         self.filter: FormationFilter | None = None
         self.map: StochasticMap | None = None
         self.rejected: Counter = Counter()
-        self.batch_counts: Counter = Counter()  # cycles run on complete / incomplete batches (process)
+        self.batch_counts: Counter = Counter()  # cycles per BATCH_KINDS (process)
         self.last_update: float | None = None
         self._odom: list[deque] = [deque(maxlen=ODOM_HISTORY) for _ in range(m)]
         # REP 105: each robot's odom frame starts at its initial pose, so the first prediction
