@@ -13,8 +13,14 @@ md_ekf:
     # initial absolute poses in map, [x, y, yaw] per robot [m, m, rad] (office_door start, 1.5 m wedge)
     initial_poses: [2.5, 0.0, 0.0, 1.2, 0.75, 0.0, 1.2, -0.75, 0.0]
     initial_sigma: [0.1, 0.1, 0.05]      # [m, m, rad]
-    odom_sigma_fixed: [0.005, 0.005, 0.003]  # per cycle [m, m, rad]
-    odom_sigma_rate: [0.05, 0.03, 0.05]      # per metre / radian travelled [1]
+    # Odometry increment noise per cycle: var = fixed² + per_metre · distance + per_radian · rotation,
+    # distance and rotation summed over the odometry messages of the cycle (README "Odometry noise").
+    # The simulated Pioneer's values (formation_sim config/sim.yaml k_dd, k_thd, k_thth). Until session 16
+    # sigma = fixed + rate · |net increment| (rate 0.05, 0.03, 0.05): its heading errors were 1.1-1.5
+    # sigma RMS on a door_opens recording, 2-5 % of cycles beyond 3 sigma.
+    odom_sigma_fixed: [0.005, 0.005, 0.003]            # floor per cycle [m, m, rad]
+    odom_variance_per_metre: [0.0004, 0.0001, 0.000076]  # [m²/m, m²/m, rad²/m]
+    odom_variance_per_radian: [0.0, 0.0, 0.0012]         # [m²/rad, m²/rad, rad²/rad]
     gather_window: 0.15                  # [s]
     gather_deadline: 0.3                 # [s]
     max_future: 0.5                      # [s]
@@ -44,4 +50,10 @@ md_ekf:
     # differenced update (README "Map cross-covariance"): a feature seen again after a gap (a lost
     # message, a turn) is not new information. false = the paper's MD-EKF.
     track_map_cross: true
+    # md_ekf differences a map feature only against the same robot's previous sighting of it (session 16,
+    # README "Differencing within a robot"): the paper's Λ differences across robots too, and there it
+    # carries another robot's angle residual times the robots' along-wall separation, which a corridor
+    # does not observe. door_opens recordings replay at 81-89 % of the steps <= the NEES bound with the
+    # paper's Λ, 99-100 % within robots. false = across robots (the paper).
+    difference_within_robot: true
     stale_after: 1.0                     # [s] diagnostics name a robot whose observations are older

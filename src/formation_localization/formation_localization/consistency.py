@@ -80,7 +80,8 @@ def load_world_map(world: str) -> tuple[StochasticMap, np.ndarray | None, str]:
 def run_monte_carlo(runs: int, steps: int, robots: int, filters: list[str], seed: int,
                     stochastic_map: StochasticMap, association: str = 'jcbb',
                     progress: bool = True, route: np.ndarray | None = None, md_variant: str = DEFAULT_MD_VARIANT,
-                    parallel_line_sigma: float = 0.0, track_map_cross: bool = False) -> dict:
+                    parallel_line_sigma: float = 0.0, track_map_cross: bool = False,
+                    difference_within_robot: bool = False) -> dict:
     """Return per-filter arrays: nees (runs, steps), errors (runs, steps+1, 3m), sigmas, update ms."""
     traj = sc.formation_trajectory(robots, steps, route)
     q_u = sc.odometry_covariances(robots)
@@ -96,7 +97,8 @@ def run_monte_carlo(runs: int, steps: int, robots: int, filters: list[str], seed
         truth = sc.sample_true_map(stochastic_map, rng)
         x0 = traj.states[0] + np.linalg.cholesky(p0) @ rng.standard_normal(dim)
         x0[2::3] = wrap_angle(x0[2::3])
-        fl = {f: FormationFilter(f, x0, p0, stochastic_map, md_variant, parallel_line_sigma, track_map_cross)
+        fl = {f: FormationFilter(f, x0, p0, stochastic_map, md_variant, parallel_line_sigma, track_map_cross,
+                                 difference_within_robot=difference_within_robot)
               for f in filters}
         for k in range(steps):
             odo = traj.increments[k] + np.einsum('kij,kj->ki', chol_q, rng.standard_normal((robots, 3)))
@@ -206,6 +208,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument('--track-map-cross', action='store_true',
                    help='md_ekf keeps the state-map cross-covariance (md_ekf node default; off = the paper, '
                         'the default here)')
+    p.add_argument('--difference-within-robot', action='store_true',
+                   help='md_ekf differences a feature against the same robot only (md_ekf node default; off = '
+                        'the paper, the default here)')
     p.add_argument('--out', default='consistency_out')
     p.add_argument('--no-plot', action='store_true')
     return p.parse_args(argv)
@@ -225,11 +230,13 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     out = run_monte_carlo(args.runs, args.steps, args.robots, filters, args.seed, stochastic_map,
                           args.association, route=route, md_variant=args.md_variant,
-                          parallel_line_sigma=args.parallel_line_sigma, track_map_cross=args.track_map_cross)
+                          parallel_line_sigma=args.parallel_line_sigma, track_map_cross=args.track_map_cross,
+                          difference_within_robot=args.difference_within_robot)
     summary = summarise(out, args.runs, args.robots, source)
     summary['_meta'].update(seconds=time.perf_counter() - t0, seed=args.seed, steps=args.steps,
                             association=args.association, md_variant=args.md_variant,
-                            parallel_line_sigma=args.parallel_line_sigma, track_map_cross=args.track_map_cross)
+                            parallel_line_sigma=args.parallel_line_sigma, track_map_cross=args.track_map_cross,
+                            difference_within_robot=args.difference_within_robot)
     with open(os.path.join(args.out, 'consistency.json'), 'w') as fh:
         json.dump(summary, fh, indent=1)
     if not args.no_plot:

@@ -47,7 +47,8 @@ DEFAULTS = {
     'initial_poses': [0.0] * 9,
     'initial_sigma': [0.1, 0.1, 0.05],
     'odom_sigma_fixed': [0.005, 0.005, 0.003],
-    'odom_sigma_rate': [0.05, 0.03, 0.05],
+    'odom_variance_per_metre': [0.0004, 0.0001, 0.000076],
+    'odom_variance_per_radian': [0.0, 0.0, 0.0012],
     'gather_window': 0.15,
     'gather_deadline': 0.3,
     'max_future': 0.5,
@@ -60,6 +61,7 @@ DEFAULTS = {
     'parallel_line_sigma': 3.0,
     'parallel_line_false_split': 0.001,
     'track_map_cross': True,
+    'difference_within_robot': True,
     'checkpoint_file': '',
     'checkpoint_period': 1.0,
 }
@@ -72,7 +74,8 @@ DESCRIPTIONS = {
     'initial_poses': 'initial absolute poses in map, [x, y, yaw] per robot [m, m, rad]',
     'initial_sigma': 'initial standard deviation of every pose block [m, m, rad]',
     'odom_sigma_fixed': 'odometry increment noise floor per cycle [m, m, rad]',
-    'odom_sigma_rate': 'odometry noise per unit travelled [m/m, m/m, rad/rad]',
+    'odom_variance_per_metre': 'odometry increment variance per metre driven [m²/m, m²/m, rad²/m]',
+    'odom_variance_per_radian': 'odometry increment variance per radian turned [m²/rad, m²/rad, rad²/rad]',
     'gather_window': 'observations whose stamps differ less than this form one batch [s]',
     'gather_deadline': 'process an incomplete batch this long after it opened [s]',
     'max_future': 'reject stamps later than now + this [s]',
@@ -88,6 +91,8 @@ DESCRIPTIONS = {
                                   'with this probability (Bonferroni over the map\'s line pairs; 0 = off) [1]'),
     'track_map_cross': ("md_ekf: keep the formation's cross-covariance with the map and use it in the "
                         'differenced update (beyond the paper; README "Map cross-covariance")'),
+    'difference_within_robot': ("md_ekf differences a feature only against the same robot's previous sighting "
+                                '(beyond the paper; README "Differencing within a robot"); false: across robots'),
     'checkpoint_file': "write the filter state here; a (re)started node resumes from it ('' = off)",
     'checkpoint_period': 'write the checkpoint at most this often [s, stamps]',
 }
@@ -114,7 +119,7 @@ class MdEkfNode(Node):
         poses = np.asarray(p['initial_poses'], dtype=float)
         if poses.size != 3 * m or not np.all(np.isfinite(poses)):
             raise ValueError(f'parameter initial_poses: need {3 * m} finite values for {m} robots, got {poses.size}')
-        for key in ('initial_sigma', 'odom_sigma_fixed', 'odom_sigma_rate'):
+        for key in ('initial_sigma', 'odom_sigma_fixed', 'odom_variance_per_metre', 'odom_variance_per_radian'):
             v = np.asarray(p[key], dtype=float)
             if v.size != 3 or not np.all(np.isfinite(v)) or np.any(v < 0) or (key == 'initial_sigma' and np.any(v <= 0)):
                 raise ValueError(f'parameter {key}: need 3 finite non-negative values')
@@ -138,14 +143,15 @@ class MdEkfNode(Node):
         self.pipeline = LeaderPipeline(PipelineConfig(
             robot_ids=self.robots, filter_name=p['filter'], md_variant=p['md_variant'], initial_state=x0,
             initial_sigma=tuple(p['initial_sigma']), odom_sigma_fixed=tuple(p['odom_sigma_fixed']),
-            odom_sigma_rate=tuple(p['odom_sigma_rate']), ic_probability=float(p['ic_probability']),
+            odom_variance_per_metre=tuple(p['odom_variance_per_metre']),
+            odom_variance_per_radian=tuple(p['odom_variance_per_radian']), ic_probability=float(p['ic_probability']),
             jc_probability=float(p['jc_probability']), gather_window=float(p['gather_window']),
             gather_deadline=float(p['gather_deadline']), max_future=float(p['max_future']),
             range_bias_sigma=dict(zip(bias_sensors, bias_sigma)), update_with_corners=bool(p['update_with_corners']),
             pair_once_per=str(p['pair_once_per']),
             stale_after=float(p['stale_after']), parallel_line_sigma=float(p['parallel_line_sigma']),
             parallel_line_false_split=float(p['parallel_line_false_split']),
-            track_map_cross=bool(p['track_map_cross'])))
+            track_map_cross=bool(p['track_map_cross']), difference_within_robot=bool(p['difference_within_robot'])))
         self.md_variant = p['md_variant']
         self.filter_name = p['filter']
         self.checkpoint_file = str(p['checkpoint_file'])

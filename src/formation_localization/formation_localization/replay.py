@@ -304,11 +304,14 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
                     help='a map feature pairs once per robot or per scan (default: the params file\'s)')
     ap.add_argument('--sensors', default='', help='diagnosis: only observations of these sensors (e.g. scan)')
     ap.add_argument('--odom-sigma-fixed', default=None, help='x,y,yaw per cycle (default: the params file\'s)')
-    ap.add_argument('--odom-sigma-rate', default=None, help='x,y,yaw per unit travelled (default: the params file\'s)')
+    ap.add_argument('--odom-variance-per-metre', default=None, help='x,y,yaw (default: the params file\'s)')
+    ap.add_argument('--odom-variance-per-radian', default=None, help='x,y,yaw (default: the params file\'s)')
     ap.add_argument('--parallel-line-sigma', type=float, default=None,
                     help="lines parallel within this many sigma share their Jacobian's direction (0 = off; default: the params file's)")
     ap.add_argument('--parallel-line-false-split', type=float, default=None,
                     help='family-wise split probability of parallel lines (0 = off; default: the params file\'s)')
+    ap.add_argument('--difference-within-robot', choices=('true', 'false'), default=None,
+                    help='md_ekf: difference a feature against the same robot only (default: the params file\'s)')
     ap.add_argument('--track-map-cross', choices=('true', 'false'), default=None,
                     help="md_ekf keeps the state-map cross-covariance (default: the params file's)")
     ap.add_argument('--steps', action='store_true', help='print every step')
@@ -339,7 +342,8 @@ def _config_from_args(args: argparse.Namespace, rec: Recording) -> tuple[Pipelin
         t0 = min(_stamp(e[3].header.stamp) for e in rec.events if e[1] == 'odom' and e[0] == first)
         poses = np.stack([truth_at(rec, r, max(t0, rec.truth[r][0][0])) for r in robots])
     x0, _ = fm.leader_centric_from_absolute(poses)
-    kw = {k: tuple(params[k]) for k in ('initial_sigma', 'odom_sigma_fixed', 'odom_sigma_rate') if k in params}
+    kw = {k: tuple(params[k]) for k in ('initial_sigma', 'odom_sigma_fixed', 'odom_variance_per_metre',
+                                        'odom_variance_per_radian') if k in params}
     kw.update({k: float(params[k]) for k in ('ic_probability', 'jc_probability', 'gather_window',
                                              'gather_deadline', 'max_future') if k in params})
     if 'range_bias_sensors' in params:
@@ -369,9 +373,13 @@ def _config_from_args(args: argparse.Namespace, rec: Recording) -> tuple[Pipelin
         kw['parallel_line_false_split'] = args.parallel_line_false_split
     if 'track_map_cross' in params:
         kw['track_map_cross'] = bool(params['track_map_cross'])
+    if 'difference_within_robot' in params:
+        kw['difference_within_robot'] = bool(params['difference_within_robot'])
+    if args.difference_within_robot is not None:
+        kw['difference_within_robot'] = args.difference_within_robot == 'true'
     if args.track_map_cross is not None:
         kw['track_map_cross'] = args.track_map_cross == 'true'
-    for key in ('odom_sigma_fixed', 'odom_sigma_rate'):
+    for key in ('odom_sigma_fixed', 'odom_variance_per_metre', 'odom_variance_per_radian'):
         if getattr(args, key) is not None:
             kw[key] = tuple(float(v) for v in getattr(args, key).split(','))
     if args.gather_window is not None:

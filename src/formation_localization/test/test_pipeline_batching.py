@@ -8,7 +8,8 @@ from scipy.stats import chi2
 
 from formation_localization.core.features import LINE, POINT, FeatureSet, StochasticMap
 from formation_localization.core.filters import FormationFilter, Pairings, nees
-from formation_localization.core.pipeline import LeaderPipeline, PipelineConfig
+from formation_localization.core.pipeline import (LeaderPipeline, PipelineConfig, odometry_increment_covariance,
+                                                  odometry_path)
 
 ROBOTS = ['robot0', 'robot1']
 ROOM = np.array([[2.0, 0.0], [2.0, np.pi / 2], [2.0, np.pi], [2.0, -np.pi / 2]])  # 4 walls around (0, 0)
@@ -250,3 +251,99 @@ def test_odometry_lookup_is_the_newest_pose_at_or_before_the_stamp():
         np.testing.assert_array_equal(pipe._odom_at(0, float(query)), want)
     fresh = LeaderPipeline(PipelineConfig(ROBOTS, 'md_ekf', initial_state=np.array([0, 0, 0, -1.0, 0, 0])))
     assert fresh._odom_at(1, 1.0) is None  # no odometry yet
+
+
+def test_odometry_path_sums_a_turn_back_and_forth_that_nets_to_zero():
+    """Known answer: 0.1 m and +0.1 rad, then 0.1 m and -0.1 rad: net rotation 0, path 0.2 m, 0.2 rad."""
+    hist = [(0.0, np.array([0.0, 0.0, 0.0])), (0.05, np.array([0.1, 0.0, 0.1])), (0.10, np.array([0.2, 0.0, 0.0])),
+            (0.15, np.array([0.2, 0.3, 0.0]))]
+    assert odometry_path(hist, 0.0, 0.10) == pytest.approx((0.2, 0.2))
+    assert odometry_path(hist, 0.05, 0.15) == pytest.approx((0.1 + 0.3, 0.1))
+    assert odometry_path(hist, 0.0, 0.12) == pytest.approx((0.2, 0.2))   # up to the newest at or before
+    assert odometry_path(hist, None, 0.15) == (0.0, 0.0)                 # no previous cycle: unknown
+    assert odometry_path(hist, 0.10, 0.10) == (0.0, 0.0)
+    # a heading step across ±π is a small turn, not 2π
+    wrap = [(0.0, np.array([0.0, 0.0, np.pi - 0.01])), (0.05, np.array([0.0, 0.0, -np.pi + 0.01]))]
+    assert odometry_path(wrap, 0.0, 0.05) == pytest.approx((0.0, 0.02))
+
+
+def test_odometry_covariance_is_linear_in_distance_and_rotation():
+    """var = fixed² + per_metre · d + per_radian · θ, component by component (known answer)."""
+    cov = odometry_increment_covariance((0.005, 0.004, 0.003), (0.0004, 0.0001, 0.000076), (0.0, 0.0, 0.0012),
+                                        distance=0.5, rotation=0.25)
+    np.testing.assert_allclose(np.diag(cov), [0.005 ** 2 + 0.0002, 0.004 ** 2 + 0.00005,
+                                              0.003 ** 2 + 0.000038 + 0.0003])
+    assert np.count_nonzero(cov - np.diag(np.diag(cov))) == 0
+
+
+def test_prediction_noise_follows_the_odometry_path_not_the_net_increment():
+    """A robot that turns +0.2 rad and back within one cycle (odometry at 20 Hz) gets the heading
+    variance of 0.4 rad turned; the leader standing still gets only the floor. Measured on the
+    predicted covariance of the leader's heading (the first state's third entry)."""
+    pipe = LeaderPipeline(PipelineConfig(ROBOTS, 'md_ekf', initial_state=np.array([0, 0, 0, -1.0, 0, 0])))
+    assert pipe.set_map(room_map()) == ''
+    empty = FeatureSet(np.zeros(0, int), np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros((0, 4)), np.zeros(0, int))
+    for r in ROBOTS:
+        assert pipe.add_odometry(r, 1.0, np.zeros(3)) == ''
+    pipe.add_observations('robot0', 1.0, empty, now=1.0, sensor='scan')
+    pipe.process(1.0)
+    before = pipe.filter.p[2, 2]
+    for k, yaw in enumerate([0.1, 0.2, 0.1, 0.0]):
+        assert pipe.add_odometry('robot0', 1.05 + 0.05 * k, np.array([0.0, 0.0, yaw])) == ''
+        assert pipe.add_odometry('robot1', 1.05 + 0.05 * k, np.zeros(3)) == ''
+    pipe.add_observations('robot0', 1.25, empty, now=1.25, sensor='scan')
+    pipe.process(1.25)
+    cfg = pipe.config
+    want = cfg.odom_sigma_fixed[2] ** 2 + cfg.odom_variance_per_radian[2] * 0.4
+    assert pipe.filter.p[2, 2] - before == pytest.approx(want, rel=1e-9)
+
+
+def _two_robot_runs(within_robot: bool, runs: int = 100, steps: int = 14, seed: int = 11) -> np.ndarray:
+    """NEES (runs, steps) of md_ekf (shipped options) for two robots creeping through the room that swap
+    the walls they see every scan: every feature paired at k was paired at k-1 by the other robot only."""
+    from formation_control.core import formation_model as fm
+    smap = room_map()
+    q = np.diag([0.002, 0.002, 0.001]) ** 2
+    rng = np.random.default_rng(seed)
+    values = np.zeros((runs, steps))
+    halves = (np.array([0, 1]), np.array([2, 3]))
+    for run in range(runs):
+        true_map = smap.features.params + (np.linalg.cholesky(smap.joint_covariance)
+                                           @ rng.standard_normal(8)).reshape(4, 2)
+        p0 = np.diag([0.05, 0.05, 0.02, 0.05, 0.05, 0.02]) ** 2
+        x_nominal = np.array([0.5, 0.0, 0.0, -1.0, 0.0, 0.0])
+        x_true = x_nominal + np.linalg.cholesky(p0) @ rng.standard_normal(6)
+        filt = FormationFilter('md_ekf', x_nominal, p0, smap, md_variant='previous_noise', track_map_cross=True,
+                               difference_within_robot=within_robot)
+        for k in range(steps):
+            u = np.array([[0.01, 0.0, 0.004], [0.01, 0.0, 0.004]])
+            noisy = u + np.sqrt(np.diag(q)) * rng.standard_normal((2, 3))
+            poses, _ = fm.absolute_poses(x_true)
+            for i in range(2):
+                c, s = math.cos(poses[i, 2]), math.sin(poses[i, 2])
+                poses[i] += np.array([c * noisy[i, 0] - s * noisy[i, 1], s * noisy[i, 0] + c * noisy[i, 1], noisy[i, 2]])
+            x_true, _ = fm.leader_centric_from_absolute(poses)
+            assert filt.predict(u, np.stack([q, q])).ok
+            robot, feature, params, covs = [], [], [], []
+            for i in range(2):
+                seen = halves[(i + k) % 2]
+                pr, cv = observe_room(true_map[seen], poses[i], rng)
+                robot += [i] * len(seen)
+                feature += list(seen)
+                params.append(pr)
+                covs.append(cv)
+            res = filt.update(Pairings(np.array(robot), np.full(4, LINE), np.concatenate(params),
+                                       np.concatenate(covs), np.array(feature)))
+            assert res.ok and res.mode == ('consider' if k == 0 else 'differenced')
+            values[run, k] = nees(x_true, filt.x, filt.p)
+    return values
+
+
+def test_md_ekf_differenced_within_robots_stays_consistent_when_robots_swap_features():
+    """Differencing within robots (the shipped default) leaves each feature's map noise in r_k whenever the
+    other robot saw it at k-1; residual_map_noise_covariance must account for all of it. Mean NEES over
+    100 runs x the last 7 of 14 steps inside the two-sided 99 % bounds of one step's mean,
+    chi2(100 x 6)/100 (conservative for a time mean, as above)."""
+    values = _two_robot_runs(within_robot=True)
+    lo, hi = chi2.ppf([0.005, 0.995], 100 * 6) / 100
+    assert lo < values[:, -7:].mean() < hi, values[:, -7:].mean()

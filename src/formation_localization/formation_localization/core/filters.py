@@ -44,6 +44,10 @@ Updates (only the update differs between filters):
     more rows than columns and the paper's right inverse Gᵀ(GGᵀ)⁻¹ in eq. 13
     does not exist; we use the Moore-Penrose pseudo-inverse, identical to the
     paper's expression whenever G_{F,k-1} has full row rank.
+    With ``difference_within_robot`` (the node's default since session 16) Λ keeps
+    only the entries between one robot's observations at k and k-1: a feature is
+    differenced against the same robot's previous sighting, and the map noise
+    left over enters in full (``residual_map_noise_covariance``).
   * a robot whose observations are missing at k: its rows are simply absent
     from z_k; its k-1 rows still enter Λ z_{k-1}; nothing else changes.
   * several predictions between two updates: F and Q are accumulated
@@ -131,6 +135,25 @@ def differenced_noise_covariance(lam: np.ndarray, h_r_k1: np.ndarray, f_k1: np.n
     return 0.5 * (p_w + p_w.T)
 
 
+def within_robot_mask(robots_k: np.ndarray, robots_k1: np.ndarray) -> np.ndarray:
+    """Return the (d_k, d_{k-1}) 0/1 mask of Λ's entries that link an observation at k to one of the same
+    robot at k-1 (two rows per pairing; beyond the paper, ``md_update``'s ``within_robot``)."""
+    rk, rk1 = np.repeat(np.asarray(robots_k), 2), np.repeat(np.asarray(robots_k1), 2)
+    return (rk[:, None] == rk1[None, :]).astype(float)
+
+
+def residual_map_noise_covariance(lam: np.ndarray, g_k: np.ndarray, g_k1: np.ndarray, p_m_k: np.ndarray,
+                                  p_m_kk1: np.ndarray, p_m_k1: np.ndarray) -> np.ndarray:
+    """Return Cov(B m) of the map noise left in r_k (eq. 9), B m = G_{F_k} n_k - Λ G_{F_{k-1}} n_{k-1}, for any Λ.
+
+    With the paper's Λ (eq. 13: Λ G_{F_{k-1}} = G_{F_k} F_C) it equals G_{F_k} P_n G_{F_k}ᵀ (eq. 8, the
+    map part of eq. 12); a masked Λ leaves more of the map noise, all of it accounted for here.
+    """
+    a = lam @ g_k1
+    cov = (g_k @ p_m_k @ g_k.T - g_k @ p_m_kk1 @ a.T - a @ p_m_kk1.T @ g_k.T + a @ p_m_k1 @ a.T)
+    return 0.5 * (cov + cov.T)
+
+
 def correlation_term(q_k1: np.ndarray, lam: np.ndarray, h_r_k1: np.ndarray, f_k1: np.ndarray) -> np.ndarray:
     """Return C_k = E[v_{k-1} w_kᵀ] = Q (Λ H_{R,k-1} F⁻¹)ᵀ (paper, after eq. 14), (3m, d_k)."""
     gam = lam @ np.linalg.solve(f_k1.T, h_r_k1.T).T
@@ -177,7 +200,7 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
               g_k: np.ndarray, g_k1: np.ndarray, r_e: np.ndarray, f_k1: np.ndarray, q_k1: np.ndarray,
               p_m_k: np.ndarray, p_m_kk1: np.ndarray, p_m_k1: np.ndarray, r_e_k1: np.ndarray | None = None,
               variant: str = 'paper', prev_obs: 'ObservationNoisePosterior | None' = None,
-              map_cross: 'MapCross | None' = None
+              map_cross: 'MapCross | None' = None, within_robot: np.ndarray | None = None
               ) -> tuple[np.ndarray, np.ndarray, float, 'ObservationNoisePosterior', np.ndarray | None]:
     """Return (dx, P⁺, NIS, posterior of ε_k, P_RM⁺ or None) of the MD-EKF update (paper eqs. 6-14),
     linearised data of k-1 and k.
@@ -204,6 +227,15 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
     time; a feature seen before k-1, missed at k-1 and seen again at k (a lost message, a gap in
     view) breaks it: its noise enters r_k as new information the state has already absorbed.
 
+    ``within_robot`` (beyond the paper; ``within_robot_mask``, not with 'regularised'): Λ keeps only the
+    entries linking an observation to the same robot's observations at k-1, so a feature is differenced
+    against its previous sighting by the same robot only; the map noise this leaves in r_k enters the
+    noise in full (``residual_map_noise_covariance``) and, with ``map_cross``, its correlation with the
+    state. Across robots, Λ carries another robot's k-1 angle residual times the two robots' along-wall
+    separation, the direction a corridor leaves unobserved: live door_opens recordings replay at 81-89 %
+    of the steps under the NEES bound with the paper's Λ and 99-100 % within robots (README, "Differencing
+    within a robot").
+
     nu_k (d_k,), nu_k1 (d_{k-1},): residuals; h_r_* (d, 3m); g_* (d, 2F); r_e (d_k, d_k) current
     observation noise H_E P_E H_Eᵀ; f_k1, q_k1 (3m, 3m) motion Jacobian / noise from k-1 to k;
     p_m_* the map covariance blocks of the features paired at k and k-1.
@@ -216,6 +248,8 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
         lam = np.linalg.solve(cov_u1, cross.T).T
     else:
         lam = differencing_matrix(g_k, f_c, g_k1)  # eq. 13
+        if within_robot is not None:
+            lam = lam * within_robot
     r = differenced_measurement(nu_k, nu_k1, lam)  # eq. 9
     h_star = differenced_jacobian(h_r_k, h_r_k1, f_k1, lam)  # eq. 11
     if variant == 'regularised' and r_e_k1 is not None:
@@ -223,7 +257,11 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
         zeta = g_k @ p_m_k @ g_k.T + r_e - lam @ cross.T
         noise = gam @ q_k1 @ gam.T + 0.5 * (zeta + zeta.T)
     else:
-        p_w = differenced_noise_covariance(lam, h_r_k1, f_k1, q_k1, g_k, p_n)  # eq. 12
+        if within_robot is None:
+            p_w = differenced_noise_covariance(lam, h_r_k1, f_k1, q_k1, g_k, p_n)  # eq. 12
+        else:  # eq. 12 with the map part of a masked Λ
+            p_w = (differenced_noise_covariance(lam, h_r_k1, f_k1, q_k1, g_k, np.zeros_like(p_n))
+                   + residual_map_noise_covariance(lam, g_k, g_k1, p_m_k, p_m_kk1, p_m_k1))
         noise = p_w + r_e  # white part of r: w_k and the current observations (augmented state, eq. 3)
         if variant in ('previous_noise', 'consider') and r_e_k1 is not None:
             noise = noise + lam @ r_e_k1 @ lam.T
@@ -427,7 +465,8 @@ class FormationFilter:
 
     def __init__(self, name: str, x_r: np.ndarray, p_r: np.ndarray, stochastic_map: StochasticMap,
                  md_variant: str = DEFAULT_MD_VARIANT, parallel_line_sigma: float = 0.0,
-                 track_map_cross: bool = False, parallel_line_false_split: float = 0.0) -> None:
+                 track_map_cross: bool = False, parallel_line_false_split: float = 0.0,
+                 difference_within_robot: bool = False) -> None:
         if name not in FILTERS:
             raise ValueError(f'unknown filter {name!r}; expected one of {", ".join(FILTERS)}')
         if md_variant not in MD_VARIANTS:
@@ -441,6 +480,9 @@ class FormationFilter:
         # (md_update's map_cross); its first update, and any after one without pairings, is then the
         # consider update (equal to the plain one while P_RM = 0).
         self.track_map_cross = bool(track_map_cross)
+        # md_ekf: difference a feature only against the same robot's previous sighting (md_update's
+        # within_robot; beyond the paper, README "Differencing within a robot"); False: the paper's Λ.
+        self.difference_within_robot = bool(difference_within_robot)
         # > 0: lines parallel within this many sigma share their position Jacobian's direction
         # (core.parallel_lines); 0: each line's own map angle (paper eq. 5). Not for 'joint',
         # which linearises at its refined map.
@@ -517,7 +559,7 @@ class FormationFilter:
             elif self.name == 'schmidt':
                 out = self._update_schmidt(lin)
             elif self.name == 'md_ekf' and self._previous is not None and len(self._previous.pairings):
-                out = self._update_md(lin)
+                out = self._update_md(lin, pairings)
             elif self.name == 'md_ekf' and self.track_map_cross:
                 out = self._update_schmidt(lin)
             else:
@@ -555,7 +597,7 @@ class FormationFilter:
         dx, p_new, nis, obs_noise = plain_update(self.p, lin.nu, lin.h_r, lin.g_f, p_f, lin.r_e)
         return self._apply(dx), (p_new, nis, 'plain', None, obs_noise, None)
 
-    def _update_md(self, lin: _Linearisation):
+    def _update_md(self, lin: _Linearisation, pairings: Pairings):
         prev = self._previous
         lin1 = _linearise(prev.x_post, prev.pairings, self.map, line_angles=self.line_angles)
         pm = self.map.joint_covariance
@@ -563,7 +605,8 @@ class FormationFilter:
         dx, p_new, nis, obs_noise, p_rm_new = md_update(
             self.p, lin.nu, lin1.nu, lin.h_r, lin1.h_r, lin.g_f, lin1.g_f, lin.r_e, self._f_acc, self._q_acc,
             pm[np.ix_(lin.cols, lin.cols)], pm[np.ix_(lin.cols, lin1.cols)], pm[np.ix_(lin1.cols, lin1.cols)],
-            lin1.r_e, self.md_variant, prev.obs_noise, cross)
+            lin1.r_e, self.md_variant, prev.obs_noise, cross,
+            within_robot_mask(pairings.robot, prev.pairings.robot) if self.difference_within_robot else None)
         return self._apply(dx), (p_new, nis, 'differenced', p_rm_new, obs_noise, None)
 
     def _update_schmidt(self, lin: _Linearisation):

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from formation_control.core import formation_model as fm
+from formation_control.core.se2 import wrap_angle
 from formation_localization.core.checkpoint import Checkpoint
 from formation_localization.core.association import Observations, associate, stack_observations
 from formation_localization.core.features import POINT, FeatureSet, StochasticMap
@@ -29,6 +30,40 @@ from formation_localization.core.validation import InputError, check_robot, chec
 BATCH_KINDS = ('complete', 'incomplete', 'odometry_behind')  # LeaderPipeline.batch_counts' keys
 ODOM_STAMP_SLACK = 1e-6  # [s] an odometry stamp this close to a batch's counts as the batch's
 ODOM_HISTORY = 200  # odometry poses kept per robot [1]
+
+
+def odometry_path(history, since: float | None, until: float) -> tuple[float, float]:
+    """Return (distance [m], rotation [rad]) driven from the odometry pose stamped ``since`` to the
+    newest stamped at or before ``until``: the sums of the absolute increments between consecutive
+    poses of ``history`` ((stamp, pose (3,)) in increasing stamps). (0, 0) if ``since`` is None.
+
+    A turn back and forth within one cycle nets to zero but wears the wheels twice: the noise
+    grows with this path, not with the net increment (README "Odometry noise").
+    """
+    if since is None or not history:
+        return 0.0, 0.0
+    k0 = max(bisect.bisect_right(history, since + ODOM_STAMP_SLACK, key=lambda entry: entry[0]) - 1, 0)
+    k1 = bisect.bisect_right(history, until + ODOM_STAMP_SLACK, key=lambda entry: entry[0]) - 1
+    if k1 <= k0:
+        return 0.0, 0.0
+    poses = np.array([history[k][1] for k in range(k0, k1 + 1)])
+    steps = np.diff(poses, axis=0)
+    return float(np.hypot(steps[:, 0], steps[:, 1]).sum()), float(np.abs(wrap_angle(steps[:, 2])).sum())
+
+
+def odometry_increment_covariance(sigma_fixed, variance_per_metre, variance_per_radian,
+                                  distance: float, rotation: float) -> np.ndarray:
+    """Return the (3, 3) covariance Q_u of one cycle's odometry increment [x, y, yaw] (robot frame)
+    that drives the prediction (paper eq. 2, whose Q the paper leaves to the platform):
+    var_j = sigma_fixed_j² + variance_per_metre_j · distance + variance_per_radian_j · rotation.
+
+    Variance linear in the distance driven and the angle turned (independent errors per wheel
+    revolution, a random walk), as the simulated platform draws it (formation_sim core/robot.py);
+    the floor covers the odometry stamp against the scan's and a base at rest.
+    """
+    var = (np.square(np.asarray(sigma_fixed, dtype=float)) + np.asarray(variance_per_metre, dtype=float) * distance
+           + np.asarray(variance_per_radian, dtype=float) * rotation)
+    return np.diag(var)
 
 
 def concatenate_feature_sets(sets: list[FeatureSet]) -> FeatureSet:
@@ -49,8 +84,12 @@ class PipelineConfig:
     md_variant: str = DEFAULT_MD_VARIANT
     initial_state: np.ndarray | None = None  # x_R (3m,)
     initial_sigma: tuple[float, float, float] = (0.1, 0.1, 0.05)  # [m, m, rad]
-    odom_sigma_fixed: tuple[float, float, float] = (0.005, 0.005, 0.003)  # per cycle floor [m, m, rad]
-    odom_sigma_rate: tuple[float, float, float] = (0.05, 0.03, 0.05)  # per metre / radian travelled [1]
+    # Odometry increment noise (odometry_increment_covariance): a floor per cycle [m, m, rad] plus
+    # variances per metre driven [m²/m, m²/m, rad²/m] and per radian turned [m²/rad, m²/rad, rad²/rad].
+    # The defaults are the simulated Pioneer's (formation_sim config/sim.yaml: k_dd, k_thd, k_thth).
+    odom_sigma_fixed: tuple[float, float, float] = (0.005, 0.005, 0.003)
+    odom_variance_per_metre: tuple[float, float, float] = (0.0004, 0.0001, 0.000076)
+    odom_variance_per_radian: tuple[float, float, float] = (0.0, 0.0, 0.0012)
     ic_probability: float = 0.99
     jc_probability: float = 0.99
     gather_window: float = 0.15  # observations within this of the batch stamp belong to it [s]
@@ -72,6 +111,9 @@ class PipelineConfig:
     # ... and at least the family-wise threshold that splits truly parallel lines of the map with at most
     # this probability (Bonferroni over its line pairs; 0 = parallel_line_sigma alone).
     parallel_line_false_split: float = 0.001
+    # md_ekf differences a feature only against the same robot's previous sighting (core.filters.md_update's
+    # within_robot; README "Differencing within a robot"); False: the paper's Λ over all robots.
+    difference_within_robot: bool = True
     # md_ekf: keep the state's cross-covariance with the map (core.filters.md_update's map_cross).
     track_map_cross: bool = True
 
@@ -112,6 +154,7 @@ class LeaderPipeline:
         # REP 105: each robot's odom frame starts at its initial pose, so the first prediction
         # integrates the odometry from the origin (a restart replaces this with its checkpoint's).
         self._odom_at_cycle: list[np.ndarray | None] = [np.zeros(3) for _ in range(m)]
+        self._odom_stamp_at_cycle: list[float | None] = [None] * m  # its stamp (odometry_path); None: unknown
         self._batches: dict[float, dict] = {}
         self._sensors: list[set] = [set() for _ in range(m)]  # sensors each robot has reported
         self._heard: list[dict[str, float]] = [{} for _ in range(m)]  # newest plausible stamp per sensor
@@ -139,6 +182,7 @@ class LeaderPipeline:
         self.restored_stamp = ck.stamp
         self.x0, self.p0 = ck.x.copy(), ck.p.copy()
         self._odom_at_cycle = [row.copy() for row in ck.odom]
+        self._odom_stamp_at_cycle = [None] * len(self.config.robot_ids)
         self.last_update = ck.stamp
         self._restored_p_rm = ck.p_rm
         if self.filter is not None:
@@ -151,6 +195,7 @@ class LeaderPipeline:
         x0, p0 = self._fresh_start
         self.x0, self.p0 = x0, p0
         self._odom_at_cycle = [np.zeros(3) for _ in self.config.robot_ids]
+        self._odom_stamp_at_cycle = [None] * len(self.config.robot_ids)
         self.last_update = None
         self.restored_stamp = None
         self.discarded_checkpoint = True
@@ -176,7 +221,8 @@ class LeaderPipeline:
         if self.filter is None:
             self.filter = FormationFilter(self.config.filter_name, self.x0, self.p0, stochastic_map,
                                           self.config.md_variant, self.config.parallel_line_sigma,
-                                          self.config.track_map_cross, self.config.parallel_line_false_split)
+                                          self.config.track_map_cross, self.config.parallel_line_false_split,
+                                          self.config.difference_within_robot)
         else:
             self.filter.set_map(stochastic_map)
         restored = self._restored_p_rm
@@ -270,29 +316,38 @@ class LeaderPipeline:
                       if all(self.expected_sensors(i, k) <= set(b['obs'].get(i, {})) for i in range(m))
                       or t - b['first'] >= self.config.gather_deadline)
 
-    def _odom_at(self, i: int, stamp: float) -> np.ndarray | None:
-        """Return robot i's newest odometry pose stamped at or before ``stamp`` (the oldest if none is; None if
-        there is none). The history's stamps increase strictly (add_odometry), so a bisection finds it."""
+    def _odom_entry_at(self, i: int, stamp: float) -> tuple[float, np.ndarray] | None:
+        """Return robot i's newest odometry (stamp, pose) stamped at or before ``stamp`` (the oldest if none is;
+        None if there is none). The history's stamps increase strictly (add_odometry), so a bisection finds it."""
         hist = self._odom[i]
         if not hist:
             return None
         k = bisect.bisect_right(hist, stamp + 1e-9, key=lambda entry: entry[0])
-        return hist[max(k - 1, 0)][1]
+        return hist[max(k - 1, 0)]
+
+    def _odom_at(self, i: int, stamp: float) -> np.ndarray | None:
+        """Return robot i's newest odometry pose stamped at or before ``stamp`` (see _odom_entry_at)."""
+        entry = self._odom_entry_at(i, stamp)
+        return None if entry is None else entry[1]
 
     def _increments(self, stamp: float) -> tuple[np.ndarray, np.ndarray]:
         m = len(self.config.robot_ids)
         u = np.zeros((m, 3))
         cov = np.zeros((m, 3, 3))
         for i in range(m):
-            now_pose = self._odom_at(i, stamp)
+            entry = self._odom_entry_at(i, stamp)
             prev = self._odom_at_cycle[i]
-            if now_pose is not None and prev is not None:
-                u[i] = fm.odometry_increment(prev, now_pose)
-            if now_pose is not None:
-                self._odom_at_cycle[i] = now_pose
-            travel = np.array([abs(u[i, 0]) + abs(u[i, 1]), abs(u[i, 0]) + abs(u[i, 1]), abs(u[i, 2])])
-            sig = np.asarray(self.config.odom_sigma_fixed) + np.asarray(self.config.odom_sigma_rate) * travel
-            cov[i] = np.diag(sig ** 2)
+            distance = rotation = 0.0
+            if entry is not None and prev is not None:
+                u[i] = fm.odometry_increment(prev, entry[1])
+                distance, rotation = odometry_path(self._odom[i], self._odom_stamp_at_cycle[i], entry[0])
+                # never less than the net increment (the first cycle, after a restart or a gap in the history)
+                distance, rotation = max(distance, float(np.hypot(u[i, 0], u[i, 1]))), max(rotation, abs(u[i, 2]))
+            if entry is not None:
+                self._odom_at_cycle[i] = entry[1]
+                self._odom_stamp_at_cycle[i] = entry[0]
+            cov[i] = odometry_increment_covariance(self.config.odom_sigma_fixed, self.config.odom_variance_per_metre,
+                                                   self.config.odom_variance_per_radian, distance, rotation)
         return u, cov
 
     def process(self, stamp: float) -> CycleResult | None:
