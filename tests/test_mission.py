@@ -6,10 +6,10 @@ collisions; door_opens: the later waypoint through the door (Fig. 4); door_risky
 on a smaller floor, office_door_closed_short: the full door_risky takes ~7 min of wall time): the
 threshold-0.1 plan through the mapped-open door, the replan in front of the closed door, the goal by
 the side corridor; the MD-EKF not over-confident: nees_below_upper_fraction (steps at or below the
-one-run 95 % chi-square upper bound) >= NEES_GOAL, issue 7's 0.9, for door_risky_short (every
-recorded run since session 7: 0.962-0.996), >= NEES_FLOOR only for door_opens, which misses the goal
-in about one run in eight to fourteen (below): a test that fails that often on unchanged code blocks
-every submission. The full door_risky is in tests/mission_door_risky.py, not collected (~7 min wall).
+one-run 95 % chi-square upper bound) >= NEES_GOAL, issue 7's 0.9, for both (door_opens since session
+16, when md_ekf's odometry noise and its differencing within robots were fixed; before, it missed the
+goal in about one run in eight to fourteen and was held to NEES_FLOOR only). The full door_risky is
+in tests/mission_door_risky.py, not collected (~7 min wall).
 """
 from __future__ import annotations
 
@@ -40,6 +40,11 @@ REPLAN_NEAR = 6.0         # "in front of the door": the dead end is seen 4 m bef
 # average ~12; lockstep: the load changes the trajectory) 0.968, 0.697 (with 3 dead-end replans),
 # 0.978, 0.949, 0.989, 0.629, 0.486 (below this floor), 0.967; a recorded one, 0.554, replays to the
 # same md_ekf failure while schmidt passes (formation_localization README, "Session 15").
+# Session 16 (odometry noise variance-linear in the path, md_ekf differencing within robots;
+# formation_localization README): door_opens seed 0 (the test's) 1.000, 0.998, 0.996; over sim seeds
+# 0-12, one recorded run each: 1.000, 0.997, 0.914, 0.8995, 1.000 (x 6), 0.991, 0.997, 0.991 (12 of
+# 13 >= 0.9), where session 15's code gave 0.989, 0.809, 0.935, 0.978, 0.997, 0.925, 0.860, 0.954,
+# 0.967 on seeds 1-9 (7 of 9); door_risky_short 1.000. door_opens is now held to NEES_GOAL too.
 NEES_GOAL = 0.9
 NEES_FLOOR = 0.5
 
@@ -71,7 +76,7 @@ def test_door_opens_reports_timing_and_consistency(spawn, tmp_path):
     assert cycle['samples'] > 100 and 0.0 < cycle['median'] <= cycle['p99']
     assert all(math.isfinite(summary[k]) for k in ('anees', 'nees_below_upper_fraction', 'position_rmse_m',
                                                    'heading_rmse_rad'))
-    check_nees(summary)
+    check_nees(summary, NEES_GOAL)
     assert summary['position_rmse_m'] < 0.5               # localized, not lost (measured 0.07-0.15 m)
     assert summary['messages_dropped'] == 0
     assert summary['md_ekf_batches']['complete'] > 100    # md_ekf's batch counts reach the summary
