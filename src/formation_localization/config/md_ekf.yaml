@@ -53,7 +53,7 @@ md_ekf:
     # md_ekf differences a map feature only against the same robot's previous sighting of it (session 16,
     # README "Differencing within a robot"): the paper's Λ differences across robots too, and there it
     # carries another robot's angle residual times the robots' along-wall separation, which a corridor
-    # does not observe. door_opens recordings replay at 81-89 % of the steps <= the NEES bound with the
-    # paper's Λ, 99-100 % within robots. false = across robots (the paper).
+    # does not observe. Twelve door_opens recordings replay at 99.1-100 % of the steps <= the NEES bound
+    # within robots; the two that failed with the paper's Λ (81.0, 89.4 %) at 100 %. false = the paper.
     difference_within_robot: true
     stale_after: 1.0                     # [s] diagnostics name a robot whose observations are older

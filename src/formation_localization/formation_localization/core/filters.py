@@ -232,9 +232,9 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
     against its previous sighting by the same robot only; the map noise this leaves in r_k enters the
     noise in full (``residual_map_noise_covariance``) and, with ``map_cross``, its correlation with the
     state. Across robots, Λ carries another robot's k-1 angle residual times the two robots' along-wall
-    separation, the direction a corridor leaves unobserved: live door_opens recordings replay at 81-89 %
-    of the steps under the NEES bound with the paper's Λ and 99-100 % within robots (README, "Differencing
-    within a robot").
+    separation, the direction a corridor leaves unobserved: the two of twelve door_opens recordings that
+    failed with the paper's Λ (81.0, 89.4 % of the steps under the NEES bound) replay at 100 % within
+    robots, all twelve at 99.1-100 % (README, "Differencing within a robot").
 
     nu_k (d_k,), nu_k1 (d_{k-1},): residuals; h_r_* (d, 3m); g_* (d, 2F); r_e (d_k, d_k) current
     observation noise H_E P_E H_Eᵀ; f_k1, q_k1 (3m, 3m) motion Jacobian / noise from k-1 to k;
