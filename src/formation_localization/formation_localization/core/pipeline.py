@@ -32,6 +32,12 @@ ODOM_STAMP_SLACK = 1e-6  # [s] an odometry stamp this close to a batch's counts 
 ODOM_HISTORY = 200  # odometry poses kept per robot [1]
 
 
+def newest_index_at(history, stamp: float) -> int:
+    """Return the index of the newest (stamp, pose) of ``history`` (increasing stamps) stamped at or before
+    ``stamp``, -1 if none is."""
+    return bisect.bisect_right(history, stamp + 1e-9, key=lambda entry: entry[0]) - 1
+
+
 def odometry_path(history, since: float | None, until: float) -> tuple[float, float]:
     """Return (distance [m], rotation [rad]) driven from the odometry pose stamped ``since`` to the
     newest stamped at or before ``until``: the sums of the absolute increments between consecutive
@@ -42,8 +48,7 @@ def odometry_path(history, since: float | None, until: float) -> tuple[float, fl
     """
     if since is None or not history:
         return 0.0, 0.0
-    k0 = max(bisect.bisect_right(history, since + ODOM_STAMP_SLACK, key=lambda entry: entry[0]) - 1, 0)
-    k1 = bisect.bisect_right(history, until + ODOM_STAMP_SLACK, key=lambda entry: entry[0]) - 1
+    k0, k1 = max(newest_index_at(history, since), 0), newest_index_at(history, until)
     if k1 <= k0:
         return 0.0, 0.0
     poses = np.array([history[k][1] for k in range(k0, k1 + 1)])
@@ -322,8 +327,7 @@ class LeaderPipeline:
         hist = self._odom[i]
         if not hist:
             return None
-        k = bisect.bisect_right(hist, stamp + 1e-9, key=lambda entry: entry[0])
-        return hist[max(k - 1, 0)]
+        return hist[max(newest_index_at(hist, stamp), 0)]
 
     def _odom_at(self, i: int, stamp: float) -> np.ndarray | None:
         """Return robot i's newest odometry pose stamped at or before ``stamp`` (see _odom_entry_at)."""
