@@ -56,4 +56,9 @@ md_ekf:
     # does not observe. Twelve door_opens recordings replay at 99.1-100 % of the steps <= the NEES bound
     # within robots; the two that failed with the paper's Λ (81.0, 89.4 %) at 100 %. false = the paper.
     difference_within_robot: true
+    # md_ekf leaves out of the update the pairings whose differenced innovation (the change of a residual
+    # between two sightings, eq. 9) fails this chi-square gate (session 17, README "Differenced-innovation
+    # gate"): on the loop, the box beside a wall was paired with the wall at one scan and the wall itself
+    # at the next (NIS 9 657 on 8 dof), and robot1 turned 0.27 rad off for good. 0 = off (the paper).
+    differenced_gate: 0.999
     stale_after: 1.0                     # [s] diagnostics name a robot whose observations are older

@@ -62,6 +62,7 @@ DEFAULTS = {
     'parallel_line_false_split': 0.001,
     'track_map_cross': True,
     'difference_within_robot': True,
+    'differenced_gate': 0.999,
     'checkpoint_file': '',
     'checkpoint_period': 1.0,
 }
@@ -93,6 +94,8 @@ DESCRIPTIONS = {
                         'differenced update (beyond the paper; README "Map cross-covariance")'),
     'difference_within_robot': ("md_ekf differences a feature only against the same robot's previous sighting "
                                 '(beyond the paper; README "Differencing within a robot"); false: across robots'),
+    'differenced_gate': ("md_ekf: pairings whose differenced innovation fails this chi-square gate are left out of "
+                         'the update (beyond the paper; README "Differenced-innovation gate"); 0 = off [1]'),
     'checkpoint_file': "write the filter state here; a (re)started node resumes from it ('' = off)",
     'checkpoint_period': 'write the checkpoint at most this often [s, stamps]',
 }
@@ -139,6 +142,8 @@ class MdEkfNode(Node):
             raise ValueError(f'parameter parallel_line_sigma: {p["parallel_line_sigma"]} is not a finite value >= 0')
         if not 0.0 <= float(p['parallel_line_false_split']) < 1.0:
             raise ValueError(f'parameter parallel_line_false_split: {p["parallel_line_false_split"]} is not in [0, 1)')
+        if not 0.0 <= float(p['differenced_gate']) < 1.0:
+            raise ValueError(f'parameter differenced_gate: {p["differenced_gate"]} is not in [0, 1)')
         x0, _ = fm.leader_centric_from_absolute(poses.reshape(m, 3))
         self.pipeline = LeaderPipeline(PipelineConfig(
             robot_ids=self.robots, filter_name=p['filter'], md_variant=p['md_variant'], initial_state=x0,
@@ -151,7 +156,8 @@ class MdEkfNode(Node):
             pair_once_per=str(p['pair_once_per']),
             stale_after=float(p['stale_after']), parallel_line_sigma=float(p['parallel_line_sigma']),
             parallel_line_false_split=float(p['parallel_line_false_split']),
-            track_map_cross=bool(p['track_map_cross']), difference_within_robot=bool(p['difference_within_robot'])))
+            track_map_cross=bool(p['track_map_cross']), difference_within_robot=bool(p['difference_within_robot']),
+            differenced_gate=float(p['differenced_gate'])))
         self.md_variant = p['md_variant']
         self.filter_name = p['filter']
         self.checkpoint_file = str(p['checkpoint_file'])

@@ -312,6 +312,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
                     help='family-wise split probability of parallel lines (0 = off; default: the params file\'s)')
     ap.add_argument('--difference-within-robot', choices=('true', 'false'), default=None,
                     help='md_ekf: difference a feature against the same robot only (default: the params file\'s)')
+    ap.add_argument('--differenced-gate', type=float, default=None,
+                    help="md_ekf differenced-innovation gate probability, 0 = off (default: the params file's)")
     ap.add_argument('--track-map-cross', choices=('true', 'false'), default=None,
                     help="md_ekf keeps the state-map cross-covariance (default: the params file's)")
     ap.add_argument('--steps', action='store_true', help='print every step')
@@ -377,6 +379,10 @@ def _config_from_args(args: argparse.Namespace, rec: Recording) -> tuple[Pipelin
         kw['difference_within_robot'] = bool(params['difference_within_robot'])
     if args.difference_within_robot is not None:
         kw['difference_within_robot'] = args.difference_within_robot == 'true'
+    if 'differenced_gate' in params:
+        kw['differenced_gate'] = float(params['differenced_gate'])
+    if args.differenced_gate is not None:
+        kw['differenced_gate'] = args.differenced_gate
     if args.track_map_cross is not None:
         kw['track_map_cross'] = args.track_map_cross == 'true'
     for key in ('odom_sigma_fixed', 'odom_variance_per_metre', 'odom_variance_per_radian'):

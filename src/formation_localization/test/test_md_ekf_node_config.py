@@ -28,6 +28,7 @@ def test_shipped_yaml_equals_the_node_defaults():
     ('parallel_line_false_split', 1.5, 'parameter parallel_line_false_split: 1.5 is not in'),
     ('odom_variance_per_radian', [0.0, 0.0, -0.001], 'parameter odom_variance_per_radian: need 3 finite non-negative'),
     ('odom_variance_per_metre', [0.0004, 0.0001], 'parameter odom_variance_per_metre: need 3 finite non-negative'),
+    ('differenced_gate', 1.0, 'parameter differenced_gate: 1.0 is not in'),
 ])
 def test_bad_parameter_stops_the_node_naming_it(name, value, message):
     ctx = rclpy.Context()

@@ -51,10 +51,12 @@ def test_shipped_md_ekf_is_consistent_on_the_recording(recording):
 
 
 def test_paper_variant_with_corners_is_over_confident_on_the_recording(recording):
-    # the paper's MD-EKF: its Λ differences across robots too (session 16: within robots, the paper
-    # variant with corners replays at 87.5 % on this fixture, ANEES 1.32)
+    # the paper's MD-EKF: its Λ differences across robots too, and no differenced-innovation gate
+    # (session 16: within robots, the paper variant with corners replays at 87.5 % on this fixture,
+    # ANEES 1.32; session 17: with the gate alone, 53.8 %, ANEES 4.77)
     steps, _ = replay.replay(recording, _config(recording, md_variant='paper', update_with_corners=True,
-                                                range_bias_sigma={}, difference_within_robot=False))
+                                                range_bias_sigma={}, difference_within_robot=False,
+                                                differenced_gate=0.0))
     s = replay.summarise(steps, 9)
     assert s['nees_below_upper_fraction'] < 0.5 and s['anees'] > 5, s
 

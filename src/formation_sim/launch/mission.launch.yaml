@@ -24,6 +24,7 @@ launch:
 - arg: {name: observations_topic, default: observations, description: "observers' output topic under /robotK (fault tests put a lossy relay between it and /robotK/observations)"}
 - arg: {name: wall_timeout, default: '0.0', description: 'mission wall-time limit [s]; 0 = none'}
 - arg: {name: stop_on_collision, default: 'true', description: 'end the mission at the first collision (false: keep running, e.g. under the fuzzer; the collisions still count)'}
+- arg: {name: offboard_nice, default: '0', description: "nice value of the processes that would not run on the leader's computer (sim, followers' observers and controllers, recorder, live view, monitor); 0 = none (README 'Leader compute')"}
 - arg: {name: laps, default: 'false', description: "lap mode (soak runs, tooling/soak.py): the monitor drives the scenario's lap_goals round and round (leg by leg global paths) until the timeout"}
 # scenario -> world (a scenario not listed here is a world name itself)
 - let:
@@ -44,6 +45,7 @@ launch:
     - {name: observations_topic, value: $(var observations_topic)}
     - {name: respawn, value: $(var respawn)}
     - {name: respawn_delay, value: $(var respawn_delay)}
+    - {name: offboard_nice, value: $(var offboard_nice)}
     - {name: spacing, value: '1.65'}   # = mission_config.CONTROL_SPACING (the sim shrinks it where it does not fit)
 - node:
     pkg: formation_localization
@@ -101,6 +103,7 @@ launch:
 - node:
     pkg: formation_control
     exec: follower
+    launch-prefix: nice -n $(var offboard_nice)
     respawn: $(var respawn)
     respawn_delay: $(var respawn_delay)
     name: follower_robot1
@@ -115,6 +118,7 @@ launch:
 - node:
     pkg: formation_control
     exec: follower
+    launch-prefix: nice -n $(var offboard_nice)
     respawn: $(var respawn)
     respawn_delay: $(var respawn_delay)
     name: follower_robot2
@@ -129,6 +133,7 @@ launch:
 - node:
     pkg: formation_control
     exec: follower
+    launch-prefix: nice -n $(var offboard_nice)
     respawn: $(var respawn)
     respawn_delay: $(var respawn_delay)
     name: follower_robot3
@@ -143,6 +148,7 @@ launch:
 - node:
     pkg: formation_control
     exec: follower
+    launch-prefix: nice -n $(var offboard_nice)
     respawn: $(var respawn)
     respawn_delay: $(var respawn_delay)
     name: follower_robot4
@@ -157,6 +163,7 @@ launch:
 - node:
     pkg: formation_sim
     exec: recorder
+    launch-prefix: nice -n $(var offboard_nice)
     name: recorder
     if: $(var record)
     output: screen
@@ -166,6 +173,7 @@ launch:
 - node:
     pkg: formation_sim
     exec: live_view
+    launch-prefix: nice -n $(var offboard_nice)
     name: live_view
     if: $(var live_view)
     output: screen
@@ -175,6 +183,7 @@ launch:
 - node:
     pkg: formation_sim
     exec: mission_monitor
+    launch-prefix: nice -n $(var offboard_nice)
     name: mission_monitor
     output: screen
     on_exit: shutdown

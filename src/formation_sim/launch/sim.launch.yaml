@@ -12,10 +12,12 @@ launch:
 - arg: {name: respawn, default: 'false', description: "restart a robot's observer (and, in the mission, md_ekf and the controllers) respawn_delay after it dies"}
 - arg: {name: respawn_delay, default: '5.0', description: '[s, wall]'}
 - arg: {name: observations_topic, default: observations, description: "where the observers publish (relative to /robotK); a test relay republishes to observations"}
+- arg: {name: offboard_nice, default: '0', description: "nice value of the processes that stand in for other computers (the sim, the followers' observers); 0 = none (README 'Leader compute')"}
 - arg: {name: spacing, default: '0.0', description: "spawn spacing [m]; 0 = the world's spawn.spacing"}
 - node:
     pkg: formation_sim
     exec: sim
+    launch-prefix: nice -n $(var offboard_nice)
     name: sim
     output: screen
     param:
@@ -56,6 +58,7 @@ launch:
 - node:
     pkg: formation_localization
     exec: observer
+    launch-prefix: nice -n $(var offboard_nice)
     name: observer
     respawn: $(var respawn)
     respawn_delay: $(var respawn_delay)
@@ -75,6 +78,7 @@ launch:
 - node:
     pkg: formation_localization
     exec: observer
+    launch-prefix: nice -n $(var offboard_nice)
     name: observer
     respawn: $(var respawn)
     respawn_delay: $(var respawn_delay)
@@ -94,6 +98,7 @@ launch:
 - node:
     pkg: formation_localization
     exec: observer
+    launch-prefix: nice -n $(var offboard_nice)
     name: observer
     respawn: $(var respawn)
     respawn_delay: $(var respawn_delay)
@@ -113,6 +118,7 @@ launch:
 - node:
     pkg: formation_localization
     exec: observer
+    launch-prefix: nice -n $(var offboard_nice)
     name: observer
     respawn: $(var respawn)
     respawn_delay: $(var respawn_delay)

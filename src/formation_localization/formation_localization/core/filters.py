@@ -70,6 +70,7 @@ import numpy as np
 
 from formation_control.core import formation_model as fm
 from formation_control.core.se2 import wrap_angle
+from formation_localization.core.association import chi2_gate
 from formation_localization.core.features import StochasticMap
 from formation_localization.core.measurement import linearized_measurement
 from formation_localization.core.parallel_lines import jacobian_line_angles
@@ -200,7 +201,8 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
               g_k: np.ndarray, g_k1: np.ndarray, r_e: np.ndarray, f_k1: np.ndarray, q_k1: np.ndarray,
               p_m_k: np.ndarray, p_m_kk1: np.ndarray, p_m_k1: np.ndarray, r_e_k1: np.ndarray | None = None,
               variant: str = 'paper', prev_obs: 'ObservationNoisePosterior | None' = None,
-              map_cross: 'MapCross | None' = None, within_robot: np.ndarray | None = None
+              map_cross: 'MapCross | None' = None, within_robot: np.ndarray | None = None,
+              diagnosis: dict | None = None
               ) -> tuple[np.ndarray, np.ndarray, float, 'ObservationNoisePosterior', np.ndarray | None]:
     """Return (dx, P⁺, NIS, posterior of ε_k, P_RM⁺ or None) of the MD-EKF update (paper eqs. 6-14),
     linearised data of k-1 and k.
@@ -238,7 +240,8 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
 
     nu_k (d_k,), nu_k1 (d_{k-1},): residuals; h_r_* (d, 3m); g_* (d, 2F); r_e (d_k, d_k) current
     observation noise H_E P_E H_Eᵀ; f_k1, q_k1 (3m, 3m) motion Jacobian / noise from k-1 to k;
-    p_m_* the map covariance blocks of the features paired at k and k-1.
+    p_m_* the map covariance blocks of the features paired at k and k-1. ``diagnosis``, optional:
+    a dict that receives the differenced innovation 'r' (d_k,) and its covariance 's' (d_k, d_k).
     """
     f_c = colored_noise_transition(p_m_kk1, p_m_k1)  # eq. 7
     p_n = colored_noise_covariance(p_m_k, p_m_kk1, p_m_k1)  # eq. 8
@@ -276,12 +279,38 @@ def md_update(p: np.ndarray, nu_k: np.ndarray, nu_k1: np.ndarray, h_r_k: np.ndar
         c = c + differenced_map_cross(map_cross, g_k, g_k1, lam)
     k, s = md_gain(p, h_star, noise, c)  # eq. 14
     nis = float(r @ np.linalg.solve(s, r))
+    if diagnosis is not None:
+        diagnosis.update(r=r, s=s)
     p_rm_new = None
     if map_cross is not None:
         b_pm = g_k @ map_cross.p_m[map_cross.cols_k] - lam @ (g_k1 @ map_cross.p_m[map_cross.cols_k1])
         p_rm_new = map_cross.p_rm - k @ (h_star @ map_cross.p_rm + b_pm)
     return (k @ r, joseph_update(p, h_star, noise, k, c), nis, observation_noise_posterior(k, s, r, r_e),
             p_rm_new)
+
+
+def pairwise_nis(r: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Return each pairing's r_jᵀ S_jj⁻¹ r_j (K,) of a stacked innovation r (2K,) with covariance s (2K, 2K)."""
+    k = r.size // 2
+    blocks = s.reshape(k, 2, k, 2)[np.arange(k), :, np.arange(k), :]  # (K, 2, 2) diagonal blocks
+    return np.einsum('ki,ki->k', r.reshape(k, 2), np.linalg.solve(blocks, r.reshape(k, 2, 1))[..., 0])
+
+
+def differenced_outliers(r: np.ndarray, s: np.ndarray, probability: float) -> np.ndarray:
+    """Return the indices of the pairings to leave out of a differenced update whose innovation fails its gate.
+
+    Empty if r (2K,) passes the joint test r S⁻¹ r <= chi2_2K(probability); else every pairing whose own
+    2-dof statistic exceeds chi2_2(probability), or the worst one if none does (beyond the paper). The
+    differenced innovation is the change of a residual between two sightings (eq. 9): a gross value
+    means the two sightings are not of the same map feature (the loop's box, not in the map, seen
+    beside the wall it parallels, was paired with the wall at one scan and the wall itself at the next:
+    a NIS of 9 657 on 8 dof turned robot1 by 0.27 rad, and it never re-localised).
+    """
+    if r.size == 0 or float(r @ np.linalg.solve(s, r)) <= chi2_gate(probability, r.size):
+        return np.zeros(0, dtype=np.int64)
+    per_pair = pairwise_nis(r, s)
+    over = np.flatnonzero(per_pair > chi2_gate(probability, 2))
+    return over if over.size else np.array([int(np.argmax(per_pair))])
 
 
 @dataclass
@@ -359,6 +388,12 @@ class Pairings:
     def __len__(self) -> int:
         return int(self.robot.size)
 
+    def subset(self, keep: np.ndarray) -> 'Pairings':
+        """Return the pairings at indices (or boolean mask) ``keep``."""
+        return Pairings(self.robot[keep], self.types[keep], self.params[keep], self.covariances[keep],
+                        self.feature[keep], None if self.offset is None else self.offset[keep],
+                        None if self.group is None else self.group[keep])
+
     @staticmethod
     def from_association(obs, pairing: np.ndarray, offset: np.ndarray | None = None,
                          group: np.ndarray | None = None) -> 'Pairings':
@@ -382,6 +417,7 @@ class UpdateResult:
     matched: int = 0
     mode: str = 'none'
     update_ms: float = 0.0
+    dropped: int = 0  # pairings left out by the differenced-innovation gate (differenced_outliers)
 
 
 @dataclass
@@ -466,7 +502,7 @@ class FormationFilter:
     def __init__(self, name: str, x_r: np.ndarray, p_r: np.ndarray, stochastic_map: StochasticMap,
                  md_variant: str = DEFAULT_MD_VARIANT, parallel_line_sigma: float = 0.0,
                  track_map_cross: bool = False, parallel_line_false_split: float = 0.0,
-                 difference_within_robot: bool = False) -> None:
+                 difference_within_robot: bool = False, differenced_gate: float = 0.0) -> None:
         if name not in FILTERS:
             raise ValueError(f'unknown filter {name!r}; expected one of {", ".join(FILTERS)}')
         if md_variant not in MD_VARIANTS:
@@ -475,6 +511,11 @@ class FormationFilter:
             raise ValueError(f'parallel_line_sigma must be finite and >= 0, got {parallel_line_sigma}')
         if not 0.0 <= parallel_line_false_split < 1.0:
             raise ValueError(f'parallel_line_false_split must be in [0, 1), got {parallel_line_false_split}')
+        if not 0.0 <= differenced_gate < 1.0:
+            raise ValueError(f'differenced_gate must be in [0, 1), got {differenced_gate}')
+        # md_ekf: > 0, pairings whose differenced innovation fails this gate are left out of the update
+        # (differenced_outliers; beyond the paper); 0: every pairing is used.
+        self.differenced_gate = float(differenced_gate)
         self.md_variant = md_variant
         # md_ekf: keep Cov(x_R, map) (P_RM, as schmidt does) and use it in the differenced update
         # (md_update's map_cross); its first update, and any after one without pairings, is then the
@@ -553,13 +594,14 @@ class FormationFilter:
             return UpdateResult(True, mode='none')
         lin = _linearise(self.x, pairings, self.map, self.map_params if self.name == 'joint' else None,
                          self.line_angles)
+        offered = len(pairings)
         try:
             if self.name == 'joint':
                 out = self._update_joint(lin)
             elif self.name == 'schmidt':
                 out = self._update_schmidt(lin)
             elif self.name == 'md_ekf' and self._previous is not None and len(self._previous.pairings):
-                out = self._update_md(lin, pairings)
+                out, pairings, lin = self._update_md(lin, pairings)
             elif self.name == 'md_ekf' and self.track_map_cross:
                 out = self._update_schmidt(lin)
             else:
@@ -582,7 +624,8 @@ class FormationFilter:
         self._previous = _Previous(self.x.copy(), pairings, obs_noise)
         self._f_acc = np.eye(self.x.size)
         self._q_acc = np.zeros_like(self.p)
-        return UpdateResult(True, '', nis, lin.dof, len(pairings), mode, 1e3 * (time.perf_counter() - t0))
+        return UpdateResult(True, '', nis, lin.dof, len(pairings), mode, 1e3 * (time.perf_counter() - t0),
+                            offered - len(pairings))
 
     # -- updates return (x_new, (P_new, nis, mode, P_RM_new, Cov(e⁺, ε_k), (map mean, P_MM) or None))
     #    or (None, reason)
@@ -598,16 +641,32 @@ class FormationFilter:
         return self._apply(dx), (p_new, nis, 'plain', None, obs_noise, None)
 
     def _update_md(self, lin: _Linearisation, pairings: Pairings):
+        """Return (the differenced update, the pairings it used, their linearisation).
+
+        With differenced_gate, pairings whose differenced innovation fails it are left out and the
+        update is recomputed without them (differenced_outliers), until it passes or none is left.
+        """
         prev = self._previous
         lin1 = _linearise(prev.x_post, prev.pairings, self.map, line_angles=self.line_angles)
         pm = self.map.joint_covariance
-        cross = MapCross(self.p_rm, pm, lin.cols, lin1.cols) if self.track_map_cross else None
-        dx, p_new, nis, obs_noise, p_rm_new = md_update(
-            self.p, lin.nu, lin1.nu, lin.h_r, lin1.h_r, lin.g_f, lin1.g_f, lin.r_e, self._f_acc, self._q_acc,
-            pm[np.ix_(lin.cols, lin.cols)], pm[np.ix_(lin.cols, lin1.cols)], pm[np.ix_(lin1.cols, lin1.cols)],
-            lin1.r_e, self.md_variant, prev.obs_noise, cross,
-            within_robot_mask(pairings.robot, prev.pairings.robot) if self.difference_within_robot else None)
-        return self._apply(dx), (p_new, nis, 'differenced', p_rm_new, obs_noise, None)
+        while True:
+            cross = MapCross(self.p_rm, pm, lin.cols, lin1.cols) if self.track_map_cross else None
+            diagnosis = {} if self.differenced_gate > 0.0 else None
+            dx, p_new, nis, obs_noise, p_rm_new = md_update(
+                self.p, lin.nu, lin1.nu, lin.h_r, lin1.h_r, lin.g_f, lin1.g_f, lin.r_e, self._f_acc, self._q_acc,
+                pm[np.ix_(lin.cols, lin.cols)], pm[np.ix_(lin.cols, lin1.cols)], pm[np.ix_(lin1.cols, lin1.cols)],
+                lin1.r_e, self.md_variant, prev.obs_noise, cross,
+                within_robot_mask(pairings.robot, prev.pairings.robot) if self.difference_within_robot else None,
+                diagnosis)
+            drop = (differenced_outliers(diagnosis['r'], diagnosis['s'], self.differenced_gate)
+                    if diagnosis is not None else np.zeros(0, dtype=np.int64))
+            if drop.size == 0:
+                return (self._apply(dx), (p_new, nis, 'differenced', p_rm_new, obs_noise, None)), pairings, lin
+            keep = np.setdiff1d(np.arange(len(pairings)), drop)
+            if keep.size == 0:
+                return (None, 'differenced gate: every pairing failed'), pairings, lin
+            pairings = pairings.subset(keep)
+            lin = _linearise(self.x, pairings, self.map, line_angles=self.line_angles)
 
     def _update_schmidt(self, lin: _Linearisation):
         pm = self.map.joint_covariance

@@ -119,6 +119,9 @@ class PipelineConfig:
     # md_ekf differences a feature only against the same robot's previous sighting (core.filters.md_update's
     # within_robot; README "Differencing within a robot"); False: the paper's Λ over all robots.
     difference_within_robot: bool = True
+    # md_ekf: pairings whose differenced innovation fails this chi-square gate are left out of the update
+    # (core.filters.differenced_outliers, counted as 'differenced_outlier'); 0 = every pairing is used.
+    differenced_gate: float = 0.999
     # md_ekf: keep the state's cross-covariance with the map (core.filters.md_update's map_cross).
     track_map_cross: bool = True
 
@@ -227,7 +230,7 @@ class LeaderPipeline:
             self.filter = FormationFilter(self.config.filter_name, self.x0, self.p0, stochastic_map,
                                           self.config.md_variant, self.config.parallel_line_sigma,
                                           self.config.track_map_cross, self.config.parallel_line_false_split,
-                                          self.config.difference_within_robot)
+                                          self.config.difference_within_robot, self.config.differenced_gate)
         else:
             self.filter.set_map(stochastic_map)
         restored = self._restored_p_rm
@@ -399,6 +402,8 @@ class LeaderPipeline:
         times['update'] = 1e3 * (time.perf_counter() - t3)
         if not result.ok:
             self.reject('filter_failure')
+        if result.dropped:
+            self.rejected['differenced_outlier'] += result.dropped
         t4 = time.perf_counter()
         fused = fuse_features(self.filter.x, self.filter.p, obs, assoc.pairing, self.map.features.ids)
         times['fuse'] = 1e3 * (time.perf_counter() - t4)
