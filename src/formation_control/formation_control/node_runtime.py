@@ -211,10 +211,15 @@ def run_node(name: str, factory: Callable[[], Node], args: list[str] | None = No
         pass
     except Exception as exc:  # noqa: BLE001 - ConfigError, parameter type errors, bad files at start
         if node is not None:
-            raise
-        detail = one_line(exc) if isinstance(exc, ConfigError) else f'{type(exc).__name__}: {one_line(exc)}'
-        print(f'{name}: {detail}', file=sys.stderr)
-        code = STARTUP_ERROR_EXIT_CODE
+            if rclpy.ok():
+                raise
+            # The context was shut down (SIGINT) while the executor was taking a message; rclpy then
+            # raises from take_message (RuntimeError 'Unable to convert call argument', md_ekf at the
+            # end of a launch, exit code 1). A stop on request, not a failure.
+        else:
+            detail = one_line(exc) if isinstance(exc, ConfigError) else f'{type(exc).__name__}: {one_line(exc)}'
+            print(f'{name}: {detail}', file=sys.stderr)
+            code = STARTUP_ERROR_EXIT_CODE
     finally:
         if node is not None:
             node.destroy_node()

@@ -60,3 +60,31 @@ def test_malloc_trim_gives_freed_heap_pages_back(monkeypatch):
         assert rss_anon_mib() < before - 20.0
     finally:
         libc.free(blocks[-1])
+
+
+def _spin_failing(monkeypatch, shut_down_first: bool):
+    """Run run_node with rclpy.spin replaced by one that raises as take_message does at shutdown."""
+    import rclpy
+    from rclpy.node import Node
+    from formation_control import node_runtime
+
+    def spin(node):
+        if shut_down_first:
+            rclpy.shutdown()  # what the SIGINT handler does before the executor's take fails
+        raise RuntimeError("Unable to convert call argument '0' to Python object")
+
+    monkeypatch.setattr(node_runtime.rclpy, 'spin', spin)
+    monkeypatch.setattr(node_runtime, 'start_memory_trace', lambda name: None)
+    monkeypatch.setattr(node_runtime, 'start_malloc_trim', lambda: None)
+    node_runtime.run_node('probe', lambda: Node('probe_node'), ['probe', '--ros-args', '-p', 'use_sim_time:=false'])
+
+
+def test_a_take_error_after_shutdown_is_a_clean_stop(monkeypatch):
+    _spin_failing(monkeypatch, shut_down_first=True)  # returns: exit code 0, no traceback
+
+
+def test_a_take_error_while_running_still_fails(monkeypatch):
+    import rclpy
+    with pytest.raises(RuntimeError, match='Unable to convert'):
+        _spin_failing(monkeypatch, shut_down_first=False)
+    assert not rclpy.ok()  # run_node shut the context down on its way out

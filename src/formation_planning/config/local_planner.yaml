@@ -28,6 +28,11 @@ local_planner:
     obstacle_risk: 0.25     # risk > 0.25 -> obstacle (eq. 16 cost inf); a certain wall on a cell border gives 0.5 + 0.5
     waypoint_spacing: 0.5   # global path -> waypoints [m]
     target_tie: 0.3         # waypoints within 0.3 m of the least cost-to-go: the furthest is the target [m]
+    # The target search (eq. 15 to every waypoint) on 10 cm blocks, the path at 5 cm in a 0.3 m band round the
+    # coarse one (session 17, README "Coarse target search"): on three door_opens recordings the same path in
+    # >= 90 % of the cycles, the same dead-end verdict in all, the cycle 14-18 % shorter. 1 = all at 5 cm.
+    search_decimation: 2
+    path_band: 0.3          # [m]
     memory_size: 60.0       # persistent map side without a global map [m]
     seed: 0
     leader_frame: robot0/base_link

@@ -87,6 +87,11 @@ class LocalPlannerNode(Node):
                 "a waypoint this near a teammate's centre is no target (0: off) [m]")),
             target_tie=float(declare(self, 'target_tie', d.target_tie,
                                      'waypoints within this of the least cost-to-go: the furthest is the target [m]')),
+            search_decimation=int(declare(self, 'search_decimation', d.search_decimation,
+                                          'target search on cells this many times coarser, the path in a band '
+                                          'around the coarse one (1: all at full resolution) [1]')),
+            path_band=float(declare(self, 'path_band', d.path_band,
+                                    'half-width of the full-resolution band around the coarse path [m]')),
             seed=int(declare(self, 'seed', d.seed, 'sampling seed')))
         self.leader_frame = str(declare(self, 'leader_frame', 'robot0/base_link', 'frame of the fused features'))
         self.replan_cooldown = float(declare(self, 'replan_cooldown', 5.0, 'min time between replan requests [s]'))
@@ -117,6 +122,8 @@ class LocalPlannerNode(Node):
                    'occlusion_margin, robot_radius, footprint_radius >= 0'),
                   (0 <= p.occlusion_risk < 1, 'occlusion_risk in [0, 1)'),
                   (math.isfinite(p.target_tie) and p.target_tie >= 0, 'target_tie >= 0'),
+                  (1 <= p.search_decimation <= 8 and math.isfinite(p.path_band) and p.path_band > 0,
+                   'search_decimation in [1, 8], path_band > 0'),
                   (self.dead_end_cycles >= 1, 'dead_end_cycles >= 1'),
                   (math.isfinite(p.clearance_weight) and p.clearance_weight >= 0 and math.isfinite(p.clearance_radius),
                    'clearance_weight >= 0, clearance_radius finite'),

@@ -1,7 +1,9 @@
 """Paper Fig. 3f (scenario door_risky): the closed door seen ahead is a dead end -> replan via the corridor."""
 import numpy as np
+import pytest
 
 from formation_planning.core.global_planner import merge_observed, plan_on_map
+from formation_planning.core.local_planner import LocalParams
 from formation_planning.scenes import FIG3_FOOTPRINT, fig3f_scene
 
 DOOR = np.array([24.0, -14.0])
@@ -11,8 +13,9 @@ def door_distance(path):
     return float(np.min(np.hypot(path[:, 0] - DOOR[0], path[:, 1] - DOOR[1])))
 
 
-def test_closed_door_seen_4_m_ahead_is_a_dead_end_and_the_replan_takes_the_corridor():
-    scene = fig3f_scene(leader_y=-10.0, door_closed=True)
+@pytest.mark.parametrize('decimation', [1, 2])  # exact / coarse target search (README)
+def test_closed_door_seen_4_m_ahead_is_a_dead_end_and_the_replan_takes_the_corridor(decimation):
+    scene = fig3f_scene(leader_y=-10.0, door_closed=True, params=LocalParams(search_decimation=decimation))
     r, lp = scene.result, scene.planner
     assert door_distance(scene.global_plan.xy) < 1.0  # Fig. 3c: the global path goes through the door
     # The corridor waypoints before the door are still reachable: only the blocked-path rule sees it.
@@ -26,14 +29,16 @@ def test_closed_door_seen_4_m_ahead_is_a_dead_end_and_the_replan_takes_the_corri
     assert replanned.ok and door_distance(replanned.xy) > 3.0  # Fig. 3f: the long corridor
 
 
-def test_open_door_seen_ahead_is_not_a_dead_end():
-    scene = fig3f_scene(leader_y=-10.0, door_closed=False)
+@pytest.mark.parametrize('decimation', [1, 2])  # exact / coarse target search (README)
+def test_open_door_seen_ahead_is_not_a_dead_end(decimation):
+    scene = fig3f_scene(leader_y=-10.0, door_closed=False, params=LocalParams(search_decimation=decimation))
     r, lp = scene.result, scene.planner
     assert r.ok and not r.dead_end
     assert r.target > lp.next_index + 5  # towards the door, ~4 m ahead
 
 
-def test_closed_door_far_ahead_is_not_yet_judged():
+@pytest.mark.parametrize('decimation', [1, 2])  # exact / coarse target search (README)
+def test_closed_door_far_ahead_is_not_yet_judged(decimation):
     # 8 m before the door the cells behind it are outside the local grid: no dead end yet.
-    scene = fig3f_scene(leader_y=-6.0, door_closed=True)
+    scene = fig3f_scene(leader_y=-6.0, door_closed=True, params=LocalParams(search_decimation=decimation))
     assert scene.result.ok and not scene.result.dead_end

@@ -1,6 +1,8 @@
 """Paper Fig. 4: the door the followers see opening gives a shortcut to a later global waypoint."""
 import numpy as np
+import pytest
 
+from formation_planning.core.local_planner import LocalParams
 from formation_planning.scenes import fig4_scene
 
 
@@ -8,8 +10,9 @@ def crosses_door(path):
     return bool(np.any((np.abs(path[:, 1] - 1.5) < 0.1) & (path[:, 0] > 8.0) & (path[:, 0] < 9.4)))
 
 
-def test_open_door_seen_by_followers_shortcuts_to_later_waypoint():
-    scene = fig4_scene(door_open=True)
+@pytest.mark.parametrize('decimation', [1, 2])  # exact / coarse target search (README)
+def test_open_door_seen_by_followers_shortcuts_to_later_waypoint(decimation):
+    scene = fig4_scene(door_open=True, params=LocalParams(search_decimation=decimation))
     r, lp = scene.result, scene.planner
     assert r.ok and not r.dead_end
     assert r.target > lp.next_index + 20  # a much later waypoint (>10 m further along the global path)
@@ -26,8 +29,9 @@ def on_the_south_corridor(lp, target):
     return lp.next_index <= target < lp.next_index + 20 and y < 1.0
 
 
-def test_closed_door_keeps_the_next_waypoint():
-    scene = fig4_scene(door_open=False)
+@pytest.mark.parametrize('decimation', [1, 2])  # exact / coarse target search (README)
+def test_closed_door_keeps_the_next_waypoint(decimation):
+    scene = fig4_scene(door_open=False, params=LocalParams(search_decimation=decimation))
     r, lp = scene.result, scene.planner
     # Ahead along the corridor: every waypoint there costs about the same (local cost + remaining
     # length), the furthest of those within target_tie is taken (measured: 25, next 17).
@@ -35,10 +39,11 @@ def test_closed_door_keeps_the_next_waypoint():
     assert not crosses_door(r.path_map)
 
 
-def test_open_door_without_free_space_evidence_keeps_the_prior_door():
+@pytest.mark.parametrize('decimation', [1, 2])  # exact / coarse target search (README)
+def test_open_door_without_free_space_evidence_keeps_the_prior_door(decimation):
     # The same open door, but the fused view has nothing behind it (no north-corridor wall): no laser
     # return through the opening, so no free-space evidence: the prior (closed) door stays.
-    scene = fig4_scene(door_open=True, far_wall=False)
+    scene = fig4_scene(door_open=True, far_wall=False, params=LocalParams(search_decimation=decimation))
     r, lp = scene.result, scene.planner
     assert r.ok and on_the_south_corridor(lp, r.target)
     assert not crosses_door(r.path_map)

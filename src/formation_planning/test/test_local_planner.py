@@ -240,3 +240,52 @@ def test_the_observed_memory_is_sent_pooled_and_merges_as_the_full_one():
     merged_pooled = merge_observed(prior, prior_grid, pooled.astype(np.float32), pooled_grid)
     assert np.array_equal(merged_full, merged_pooled)
     assert not np.array_equal(merged_full, prior)                          # the observed cells did change it
+
+
+def test_pool_cost_takes_each_blocks_least_cost_and_pads_with_blocked_cells():
+    from formation_planning.core.local_planner import pool_cost
+    inf = np.inf
+    cost = np.array([[1.0, 2.0, inf, inf, 5.0],
+                     [3.0, 4.0, inf, inf, 6.0],
+                     [inf, 7.0, 1.5, 9.0, inf]])
+    np.testing.assert_array_equal(pool_cost(cost, 2), [[1.0, inf, 5.0], [7.0, 1.5, inf]])
+    np.testing.assert_array_equal(pool_cost(cost, 1), cost)
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_coarse_target_search_finds_the_exact_plan_on_cluttered_ground(seed):
+    """search_decimation 2 against 1 on random clutter (discs of obstacle, clearance cost): the same dead-end
+    verdict, the target at most one waypoint apart (0.5 m: the coarse eq. 15 costs can reorder a tie within
+    target_tie), and for the same target a path at most 1 % dearer on the path cost field (the exact one is
+    optimal)."""
+    from formation_planning.core.global_planner import inflate
+    from formation_planning.core.grid import path_cost
+    from formation_planning.core.local_planner import clearance_cost
+    rng = np.random.default_rng(seed)
+    planners = {dec: LocalPlanner(LocalParams(search_decimation=dec)) for dec in (1, 2)}
+    grid, xy = planners[1].grid, planners[1]._local_xy
+    raw = np.zeros(len(xy), dtype=bool)
+    for cx, cy, radius in zip(*rng.uniform(-4.5, 4.5, size=(2, 25)), rng.uniform(0.1, 0.5, 25)):
+        if np.hypot(cx, cy) > 1.0:  # the leader's own cell stays free
+            raw |= np.hypot(xy[:, 0] - cx, xy[:, 1] - cy) < radius
+    raw = raw.reshape(grid.shape)
+    cost = cost_field(np.where(raw, 1.0, 0.1), inflate(raw, 0.35, grid.resolution))
+    keep_off = clearance_cost(raw, grid.resolution, 0.35, 1.5, 2.0)
+    if seed >= 4:  # a wall across the way ahead, the path behind it cut off: a dead end for both
+        cut = (np.abs(xy[:, 0] - 2.0) < 0.1).reshape(grid.shape)
+        raw |= cut
+        cost = cost_field(np.where(raw, 1.0, 0.1), inflate(raw, 0.35, grid.resolution))
+    corners = np.array([[-4.0, 0.0], [0.0, 0.0], [3.0, 2.0], [4.8, 4.8]])
+    dense = np.concatenate([np.linspace(a, b, 40, endpoint=False) for a, b in zip(corners[:-1], corners[1:])])
+    plans = {}
+    for dec, lp in planners.items():
+        lp.set_global_path(np.vstack([dense, corners[-1:]]))
+        plans[dec] = lp._plan(np.zeros(3), cost, xy, keep_off)
+    exact, coarse = plans[1], plans[2]
+    assert exact.dead_end == (seed >= 4)
+    assert exact.dead_end == coarse.dead_end and exact.ok == coarse.ok
+    assert abs(coarse.target - exact.target) <= 1
+    if exact.ok and coarse.target == exact.target:
+        c_exact, c_coarse = (path_cost(np.stack(grid.cell_of(p.path_map)[:2], axis=1), cost * keep_off)
+                             for p in (exact, coarse))
+        assert c_exact <= c_coarse * (1 + 1e-9) and c_coarse <= 1.01 * c_exact, (c_exact, c_coarse)

@@ -52,6 +52,11 @@ class LocalParams:
     waypoint_spacing: float = 0.5  # global path decimation [m]
     memory_size: float = 60.0  # side of the world-anchored persistent map [m]
     target_tie: float = 0.3  # waypoints within this of the least cost-to-go tie: the furthest is the target [m]
+    # > 1: the target search (eq. 15 to every waypoint) runs on cells this many times coarser, and the
+    # path is searched at full resolution only in a band of path_band around the coarse path (README
+    # "Coarse target search"); 1: both at full resolution [1]
+    search_decimation: int = 2
+    path_band: float = 0.3  # half-width of the full-resolution band around the coarse path [m]
     seed: int = 0
 
 
@@ -61,6 +66,21 @@ def cost_field(risk: np.ndarray, obstacle: np.ndarray) -> np.ndarray:
     with np.errstate(divide='ignore'):
         cost = 1.0 / (1.0 - r)
     return np.where(obstacle | (r >= 1.0), np.inf, cost)
+
+
+def pool_cost(cost: np.ndarray, factor: int) -> np.ndarray:
+    """Return the cost (ceil(H/f), ceil(W/f)) of f x f blocks: the least cost of a block's cells (inf if all blocked).
+
+    A block is as passable as its best cell, so a passage the full-resolution grid has stays open;
+    the footprint-inflated obstacles are 2 r / res >= 14 cells thick, so no path leaks through them.
+    """
+    h, w = cost.shape
+    hp, wp = -(-h // factor) * factor, -(-w // factor) * factor
+    if (hp, wp) != (h, w):
+        pad = np.full((hp, wp), np.inf)
+        pad[:h, :w] = cost
+        cost = pad
+    return cost.reshape(hp // factor, factor, wp // factor, factor).min(axis=(1, 3))
 
 
 def total_cost(cost: np.ndarray, start: tuple[int, int], resolution: float,
@@ -503,14 +523,15 @@ class LocalPlanner:
         return result
 
     def _plan(self, leader: np.ndarray, cost: np.ndarray, map_xy: np.ndarray,
-              keep_off: np.ndarray | None = None, mates: np.ndarray | None = None) -> LocalResult:
+              keep_off: np.ndarray | None = None, mates: np.ndarray | None = None,
+              decimation: int | None = None) -> LocalResult:
         """Return the min-cost path to the reachable waypoint of least cost-to-go (paper Fig. 4).
 
         The target is chosen on the eq. 15-16 cost; the path to it is planned on cost x keep_off
         (clearance_cost, teammate_cost), which keeps it off obstacles without making every door look
         dearer than the waypoint in front of it. A waypoint within teammate_waypoint_radius of a
         teammate (mates (m, 2), leader frame) is no target while another reachable one is: a path to
-        it cannot keep off the teammate standing on it.
+        it cannot keep off the teammate standing on it. decimation: search_decimation unless given.
         """
         if len(self.waypoints) == 0:
             return LocalResult(False, False, 'no global path')
@@ -530,8 +551,12 @@ class LocalPlanner:
         if cand.size == 0:
             return LocalResult(False, True, 'no global waypoint inside the local map')
         start = tuple(int(v) for v in grid.cell_of(np.zeros(2))[:2])
-        dist, pred = total_cost(cost, start, grid.resolution)
-        reach = dist[r, col]
+        f = max(1, int(self.p.search_decimation if decimation is None else decimation))
+        search_cost = pool_cost(cost, f) if f > 1 else cost
+        search_start = (start[0] // f, start[1] // f)
+        dist, pred = total_cost(search_cost, search_start, grid.resolution * f)
+        # A waypoint on an obstacle cell is unreachable at full resolution whatever its block's cost.
+        reach = np.where(np.isfinite(cost[r, col]), dist[r // f, col // f], np.inf)
         togo = reach + self.remaining[cand]
         ok = np.isfinite(togo)
         if not np.any(ok):
@@ -548,14 +573,54 @@ class LocalPlanner:
         k = target_index(choice, self.p.target_tie)
         g = grid_graph(*grid.shape)
         source, target = int(g.node(*start)), int(g.node(r[k], col[k]))
-        if keep_off is not None and np.any(keep_off > 1.0):
+        kept_off = cost * keep_off if keep_off is not None and np.any(keep_off > 1.0) else None
+        if f > 1:
+            nodes = self._band_path(cost if kept_off is None else kept_off, pred, start, (r[k], col[k]), f)
+            if nodes.size == 0:  # the target's block is reachable, the target cell is not: plan exactly
+                return self._plan(leader, cost, map_xy, keep_off, mates, decimation=1)
+        elif kept_off is not None:
             # Only the path to the target is wanted: the target's cost on the first search's path
             # bounds its optimal cost, so the second search stops there (same path, ~fewer cells).
-            kept_off = cost * keep_off
             bound = path_cost(g.cell(path_from_predecessors(pred, source, target)), kept_off)
             _, pred = total_cost(kept_off, start, grid.resolution, limit=bound * (1.0 + 1e-9) + 1e-9)
-        nodes = path_from_predecessors(pred, source, target)
+            nodes = path_from_predecessors(pred, source, target)
+        else:
+            nodes = path_from_predecessors(pred, source, target)
         cells = g.cell(nodes)
         path = map_xy.reshape(grid.height, grid.width, 2)[cells[:, 0], cells[:, 1]]
         return LocalResult(True, False, '', path, int(cand[k]), float(reach[k]), float(togo[k]),
                            corners=path_corners(cells))
+
+    def _band_path(self, path_cost_field: np.ndarray, coarse_pred: np.ndarray, start: tuple[int, int],
+                   target: tuple[int, int], f: int) -> np.ndarray:
+        """Return the full-resolution path nodes to target searched in a band around the coarse path.
+
+        The coarse path to the target's block is planned on the pooled path_cost_field (limited at its
+        cost along the coarse eq. 15 path, as the full-resolution search is); the cells within
+        path_band of it are searched at full resolution. Empty if the band does not connect (a
+        passage narrower at full resolution than its blocks).
+        """
+        res = self.grid.resolution
+        pooled = pool_cost(path_cost_field, f)
+        gs = grid_graph(*pooled.shape)
+        s_src, s_dst = int(gs.node(start[0] // f, start[1] // f)), int(gs.node(target[0] // f, target[1] // f))
+        bound = path_cost(gs.cell(path_from_predecessors(coarse_pred, s_src, s_dst)), pooled)
+        _, pred = total_cost(pooled, (start[0] // f, start[1] // f), res * f, limit=bound * (1.0 + 1e-9) + 1e-9)
+        coarse = gs.cell(path_from_predecessors(pred, s_src, s_dst))
+        band = np.zeros(pooled.shape, dtype=bool)
+        band[coarse[:, 0], coarse[:, 1]] = True
+        band = inflate(band, self.p.path_band, res * f)
+        band = np.repeat(np.repeat(band, f, axis=0), f, axis=1)[:self.grid.height, :self.grid.width]
+        # Search only the band's bounding box: the graph and the search are the band's size, not the grid's.
+        rows, cols = np.flatnonzero(band.any(axis=1)), np.flatnonzero(band.any(axis=0))
+        r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        box = np.where(band[r0:r1, c0:c1], path_cost_field[r0:r1, c0:c1], np.inf)
+        g = grid_graph(*box.shape)
+        source, goal = int(g.node(start[0] - r0, start[1] - c0)), int(g.node(target[0] - r0, target[1] - c0))
+        _, pred = total_cost(box, (start[0] - r0, start[1] - c0), res)
+        nodes = path_from_predecessors(pred, source, goal)
+        if nodes.size == 0:
+            return nodes
+        full = grid_graph(*self.grid.shape)
+        cells = g.cell(nodes) + np.array([r0, c0])
+        return full.node(cells[:, 0], cells[:, 1])
