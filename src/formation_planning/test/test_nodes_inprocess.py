@@ -241,3 +241,11 @@ def test_a_leader_that_gets_nowhere_with_a_local_path_asks_for_a_replan(ros):
         assert node.stats['stall_replans'] == stalls
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize('name,value', [('search_decimation', 0), ('search_decimation', 9), ('path_band', 0.0)])
+def test_local_planner_refuses_a_bad_search_setting_naming_it(ros, name, value):
+    from formation_control.node_runtime import ConfigError
+    from rclpy.parameter import Parameter
+    with pytest.raises(ConfigError, match='search_decimation in \\[1, 8\\], path_band > 0'):
+        LocalPlannerNode(context=ros, parameter_overrides=[Parameter(name, value=value)])
