@@ -296,7 +296,7 @@ def pairwise_nis(r: np.ndarray, s: np.ndarray) -> np.ndarray:
     return np.einsum('ki,ki->k', r.reshape(k, 2), np.linalg.solve(blocks, r.reshape(k, 2, 1))[..., 0])
 
 
-def differenced_outliers(r: np.ndarray, s: np.ndarray, probability: float) -> np.ndarray:
+def differenced_outliers(r: np.ndarray, s: np.ndarray, probability: float, nis: float | None = None) -> np.ndarray:
     """Return the indices of the pairings to leave out of a differenced update whose innovation fails its gate.
 
     Empty if r (2K,) passes the joint test r S⁻¹ r <= chi2_2K(probability); else every pairing whose own
@@ -304,9 +304,12 @@ def differenced_outliers(r: np.ndarray, s: np.ndarray, probability: float) -> np
     differenced innovation is the change of a residual between two sightings (eq. 9): a gross value
     means the two sightings are not of the same map feature (the loop's box, not in the map, seen
     beside the wall it parallels, was paired with the wall at one scan and the wall itself at the next:
-    a NIS of 9 657 on 8 dof turned robot1 by 0.27 rad, and it never re-localised).
+    a NIS of 9 657 on 8 dof turned robot1 by 0.27 rad, and it never re-localised). ``nis``: r S⁻¹ r if
+    the caller has it (md_update returns it), else computed here.
     """
-    if r.size == 0 or float(r @ np.linalg.solve(s, r)) <= chi2_gate(probability, r.size):
+    if nis is None and r.size:
+        nis = float(r @ np.linalg.solve(s, r))
+    if r.size == 0 or nis <= chi2_gate(probability, r.size):
         return np.zeros(0, dtype=np.int64)
     per_pair = pairwise_nis(r, s)
     over = np.flatnonzero(per_pair > chi2_gate(probability, 2))
@@ -658,7 +661,7 @@ class FormationFilter:
                 lin1.r_e, self.md_variant, prev.obs_noise, cross,
                 within_robot_mask(pairings.robot, prev.pairings.robot) if self.difference_within_robot else None,
                 diagnosis)
-            drop = (differenced_outliers(diagnosis['r'], diagnosis['s'], self.differenced_gate)
+            drop = (differenced_outliers(diagnosis['r'], diagnosis['s'], self.differenced_gate, nis)
                     if diagnosis is not None else np.zeros(0, dtype=np.int64))
             if drop.size == 0:
                 return (self._apply(dx), (p_new, nis, 'differenced', p_rm_new, obs_noise, None)), pairings, lin

@@ -214,9 +214,9 @@ class LeaderPipeline:
 
     # ---------------------------------------------------------------- inputs
 
-    def reject(self, reason: str) -> str:
-        """Count a rejection and return its reason."""
-        self.rejected[reason] += 1
+    def reject(self, reason: str, count: int = 1) -> str:
+        """Count ``count`` rejections of one reason and return the reason."""
+        self.rejected[reason] += count
         return reason
 
     def set_map(self, stochastic_map: StochasticMap) -> str:
@@ -403,7 +403,7 @@ class LeaderPipeline:
         if not result.ok:
             self.reject('filter_failure')
         if result.dropped:
-            self.rejected['differenced_outlier'] += result.dropped
+            self.reject('differenced_outlier', result.dropped)
         t4 = time.perf_counter()
         fused = fuse_features(self.filter.x, self.filter.p, obs, assoc.pairing, self.map.features.ids)
         times['fuse'] = 1e3 * (time.perf_counter() - t4)

@@ -575,25 +575,23 @@ class LocalPlanner:
         source, target = int(g.node(*start)), int(g.node(r[k], col[k]))
         kept_off = cost * keep_off if keep_off is not None and np.any(keep_off > 1.0) else None
         if f > 1:
-            nodes = self._band_path(cost if kept_off is None else kept_off, pred, start, (r[k], col[k]), f)
-            if nodes.size == 0:  # the target's block is reachable, the target cell is not: plan exactly
+            cells = self._band_path(cost if kept_off is None else kept_off, pred, start, (r[k], col[k]), f)
+            if len(cells) == 0:  # the target's block is reachable, the target cell is not: plan exactly
                 return self._plan(leader, cost, map_xy, keep_off, mates, decimation=1)
-        elif kept_off is not None:
-            # Only the path to the target is wanted: the target's cost on the first search's path
-            # bounds its optimal cost, so the second search stops there (same path, ~fewer cells).
-            bound = path_cost(g.cell(path_from_predecessors(pred, source, target)), kept_off)
-            _, pred = total_cost(kept_off, start, grid.resolution, limit=bound * (1.0 + 1e-9) + 1e-9)
-            nodes = path_from_predecessors(pred, source, target)
         else:
-            nodes = path_from_predecessors(pred, source, target)
-        cells = g.cell(nodes)
+            if kept_off is not None:
+                # Only the path to the target is wanted: the target's cost on the first search's path
+                # bounds its optimal cost, so the second search stops there (same path, ~fewer cells).
+                bound = path_cost(g.cell(path_from_predecessors(pred, source, target)), kept_off)
+                _, pred = total_cost(kept_off, start, grid.resolution, limit=bound * (1.0 + 1e-9) + 1e-9)
+            cells = g.cell(path_from_predecessors(pred, source, target))
         path = map_xy.reshape(grid.height, grid.width, 2)[cells[:, 0], cells[:, 1]]
         return LocalResult(True, False, '', path, int(cand[k]), float(reach[k]), float(togo[k]),
                            corners=path_corners(cells))
 
     def _band_path(self, path_cost_field: np.ndarray, coarse_pred: np.ndarray, start: tuple[int, int],
                    target: tuple[int, int], f: int) -> np.ndarray:
-        """Return the full-resolution path nodes to target searched in a band around the coarse path.
+        """Return the full-resolution path cells (k, 2) to target searched in a band around the coarse path.
 
         The coarse path to the target's block is planned on the pooled path_cost_field (limited at its
         cost along the coarse eq. 15 path, as the full-resolution search is); the cells within
@@ -603,9 +601,10 @@ class LocalPlanner:
         res = self.grid.resolution
         pooled = pool_cost(path_cost_field, f)
         gs = grid_graph(*pooled.shape)
-        s_src, s_dst = int(gs.node(start[0] // f, start[1] // f)), int(gs.node(target[0] // f, target[1] // f))
+        coarse_start = (start[0] // f, start[1] // f)
+        s_src, s_dst = int(gs.node(*coarse_start)), int(gs.node(target[0] // f, target[1] // f))
         bound = path_cost(gs.cell(path_from_predecessors(coarse_pred, s_src, s_dst)), pooled)
-        _, pred = total_cost(pooled, (start[0] // f, start[1] // f), res * f, limit=bound * (1.0 + 1e-9) + 1e-9)
+        _, pred = total_cost(pooled, coarse_start, res * f, limit=bound * (1.0 + 1e-9) + 1e-9)
         coarse = gs.cell(path_from_predecessors(pred, s_src, s_dst))
         band = np.zeros(pooled.shape, dtype=bool)
         band[coarse[:, 0], coarse[:, 1]] = True
@@ -618,9 +617,4 @@ class LocalPlanner:
         g = grid_graph(*box.shape)
         source, goal = int(g.node(start[0] - r0, start[1] - c0)), int(g.node(target[0] - r0, target[1] - c0))
         _, pred = total_cost(box, (start[0] - r0, start[1] - c0), res)
-        nodes = path_from_predecessors(pred, source, goal)
-        if nodes.size == 0:
-            return nodes
-        full = grid_graph(*self.grid.shape)
-        cells = g.cell(nodes) + np.array([r0, c0])
-        return full.node(cells[:, 0], cells[:, 1])
+        return g.cell(path_from_predecessors(pred, source, goal)) + np.array([r0, c0])
