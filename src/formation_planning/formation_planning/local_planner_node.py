@@ -157,6 +157,9 @@ class LocalPlannerNode(Node):
         self.pending: FeatureObservations | None = None  # fused features waiting for their state
         self.last_replan = -math.inf
         self.timings: collections.deque[float] = collections.deque(maxlen=TIMING_WINDOW)
+        # per stage of LocalPlanner.update (local_map, fov, gate_cost, plan): where a slow cycle went
+        self.stage_timings: collections.defaultdict[str, collections.deque[float]] = collections.defaultdict(
+            lambda: collections.deque(maxlen=TIMING_WINDOW))
         self.stats = {'cycles': 0, 'rejected': 0, 'last_rejection': '', 'skipped_no_state': 0,
                       'dead_ends': 0, 'replan_requests': 0, 'last_reason': '', 'target_waypoint': -1,
                       'features_before_state': 0, 'skipped_unpaired': 0, 'stall_replans': 0}
@@ -251,6 +254,9 @@ class LocalPlannerNode(Node):
             self._reject('fused features', exc)
             return
         self.timings.append(1e3 * (time.perf_counter() - t0))
+        for stage, ms in result.timing_ms.items():
+            if stage != 'total':
+                self.stage_timings[stage].append(ms)
         self.stats['cycles'] += 1
         self.stats['target_waypoint'] = result.target
         self.stats['last_reason'] = result.reason
@@ -330,6 +336,9 @@ class LocalPlannerNode(Node):
         values = dict(self.stats)
         values['cycle_ms_median'] = round(percentile_ms(list(self.timings), 50), 2)
         values['cycle_ms_p99'] = round(percentile_ms(list(self.timings), 99), 2)
+        for stage, window in self.stage_timings.items():
+            values[f'stage_{stage}_ms_median'] = round(percentile_ms(list(window), 50), 2)
+            values[f'stage_{stage}_ms_p99'] = round(percentile_ms(list(window), 99), 2)
         level = DiagnosticStatus.WARN if (self.stats['rejected'] or self.stats['dead_ends']) else DiagnosticStatus.OK
         self.diag_pub.publish(diagnostics_msg(self, level, self.stats['last_reason'] or 'ok', values))
 

@@ -5,7 +5,7 @@ from scipy import ndimage
 
 from formation_planning.core.global_planner import (EIGHT, bottleneck_level, escape_start, inflate, plan_fixed,
                                                     plan_min_risk, plan_on_map, plan_stepwise, shortest_path)
-from formation_planning.core.grid import SQRT2, GridGraph, GridSpec, path_corners, path_cost
+from formation_planning.core.grid import SQRT2, GridGraph, GridSpec, block_reduce, path_corners, path_cost
 
 
 def bellman_ford(free, start):
@@ -219,6 +219,28 @@ def test_graph_edges_weigh_step_times_cost_of_the_cell_entered(geometric):
     first = m.data.copy()
     g.weighted(np.ones((h, w)), geometric=geometric)
     assert np.array_equal(m.data, first)
+
+
+@pytest.mark.parametrize('factor', [2, 3, 4])
+def test_block_reduce_equals_the_reference_block_reductions(factor):
+    """Strided block minima / maxima / any equal a per-block loop on odd-sized grids (padding with fill)."""
+    rng = np.random.default_rng(factor)
+    a = rng.uniform(0.0, 1.0, (23, 17))
+    a[rng.uniform(size=a.shape) < 0.2] = np.inf
+    h, w = a.shape
+    for ufunc, fill, ref in ((np.minimum, np.inf, np.min), (np.maximum, -np.inf, np.max)):
+        out = block_reduce(a, factor, ufunc, fill)
+        assert out.shape == (-(-h // factor), -(-w // factor))
+        for i in range(out.shape[0]):
+            for j in range(out.shape[1]):
+                assert out[i, j] == ref(a[i * factor:(i + 1) * factor, j * factor:(j + 1) * factor])
+    mask = rng.uniform(size=(23, 17)) < 0.05
+    anyb = block_reduce(mask, factor, np.logical_or, False)
+    assert anyb.dtype == bool
+    assert anyb[-1, -1] == mask[(anyb.shape[0] - 1) * factor:, (anyb.shape[1] - 1) * factor:].any()
+    assert anyb.sum() == sum(mask[i * factor:(i + 1) * factor, j * factor:(j + 1) * factor].any()
+                             for i in range(anyb.shape[0]) for j in range(anyb.shape[1]))
+    np.testing.assert_array_equal(block_reduce(a, 1, np.minimum, np.inf), a)
 
 
 def test_path_corners_keep_the_polyline():

@@ -153,15 +153,30 @@ def test_target_ties_go_to_the_furthest_waypoint():
 
 
 def test_clearance_cost_decays_from_the_footprint_edge():
-    from formation_planning.core.local_planner import clearance_cost
+    from formation_planning.core.local_planner import clearance_cost, obstacle_distance
     wall = np.zeros((21, 41), dtype=bool)
     wall[:, 0] = True                          # a wall along the first column, 0.05 m cells
-    k = clearance_cost(wall, 0.05, 0.35, 0.9, 2.0)
+    k = clearance_cost(obstacle_distance(wall), 0.05, 0.35, 0.9, 2.0)
     assert k[10, 0] == pytest.approx(3.0)      # at (inside) the footprint: 1 + weight
     assert k[10, 7] == pytest.approx(3.0)      # 0.35 m: the footprint edge
     assert k[10, 12] == pytest.approx(1.0 + 2.0 * (0.9 - 0.6) / 0.55)
     assert np.all(k[:, 18:] == 1.0)            # >= 0.9 m: unchanged
-    assert np.all(clearance_cost(wall, 0.05, 0.35, 0.9, 0.0) == 1.0)  # off
+    assert np.all(clearance_cost(obstacle_distance(wall), 0.05, 0.35, 0.9, 0.0) == 1.0)  # off
+    assert np.all(clearance_cost(obstacle_distance(wall & False), 0.05, 0.35, 0.9, 2.0) == 1.0)  # no obstacle
+
+
+@pytest.mark.parametrize('radius', [0.0, 0.05, 0.35, 0.5, 0.73])
+def test_footprint_obstacles_from_the_distance_transform_equal_the_disc_dilation(radius):
+    """The cells within the footprint of an obstacle, read off one distance transform, are inflate's."""
+    from formation_planning.core.global_planner import inflate
+    from formation_planning.core.local_planner import footprint_obstacles, obstacle_distance
+    rng = np.random.default_rng(int(radius * 100))
+    for density in (0.001, 0.01, 0.1):
+        raw = rng.uniform(size=(90, 130)) < density
+        raw[40, 10:120] = True                                       # and a wall
+        np.testing.assert_array_equal(footprint_obstacles(obstacle_distance(raw), radius, 0.05),
+                                      inflate(raw, radius, 0.05))
+    assert not footprint_obstacles(obstacle_distance(np.zeros((5, 5), bool)), radius, 0.05).any()
 
 
 def test_total_cost_limit_keeps_the_costs_within_it_and_expands_nothing_beyond():
@@ -183,11 +198,17 @@ def test_total_cost_limit_keeps_the_costs_within_it_and_expands_nothing_beyond()
 
 def test_teammate_cost_is_a_cone_around_each_teammate():
     from formation_planning.core.local_planner import teammate_cost
-    cells = np.array([[0.0, 0.0], [0.7, 0.0], [1.4, 0.0], [5.0, 5.0], [3.0, 0.35]])
-    mates = np.array([[0.0, 0.0], [3.0, 0.0]])
-    np.testing.assert_allclose(teammate_cost(cells, mates, 1.4, 2.0), [3.0, 2.0, 1.0, 1.0, 2.5])
-    np.testing.assert_allclose(teammate_cost(cells, mates, 1.4, 0.0), 1.0)
-    np.testing.assert_allclose(teammate_cost(cells, np.zeros((0, 2)), 1.4, 2.0), 1.0)
+    grid = GridSpec(-2.0, -2.0, 0.05, 160, 100)                           # x in [-2, 6), y in [-2, 3)
+    xy = grid.centres()
+    mates = np.array([[0.025, 0.025], [3.025, 0.025], [6.5, 0.0]])        # on cell centres; the third outside
+    cost = teammate_cost(grid, mates, 1.4, 2.0)
+    at = {p: cost[grid.cell_of(np.array(p))[0], grid.cell_of(np.array(p))[1]]
+          for p in [(0.025, 0.025), (0.725, 0.025), (1.425, 0.025), (5.0, 2.5), (3.025, 0.375)]}
+    np.testing.assert_allclose(list(at.values()), [3.0, 2.0, 1.0, 1.0, 2.5])
+    d = np.min([np.hypot(xy[..., 0] - mx, xy[..., 1] - my) for mx, my in mates], axis=0)
+    np.testing.assert_allclose(cost, 1.0 + 2.0 * np.clip(1.0 - d / 1.4, 0.0, 1.0))  # the dense formula
+    np.testing.assert_allclose(teammate_cost(grid, mates, 1.4, 0.0), 1.0)
+    np.testing.assert_allclose(teammate_cost(grid, np.zeros((0, 2)), 1.4, 2.0), 1.0)
 
 
 def test_the_path_keeps_off_a_teammate_and_no_target_is_next_to_one():
@@ -199,7 +220,7 @@ def test_the_path_keeps_off_a_teammate_and_no_target_is_next_to_one():
         lp = LocalPlanner(LocalParams(teammate_weight=weight))
         lp.set_global_path(np.c_[np.linspace(0.0, 4.5, 50), np.zeros(50)])  # leader at the map origin
         mate = np.array([[1.5, -0.2]])
-        keep_off = teammate_cost(lp._local_xy, mate, 1.4, weight).reshape(lp.grid.shape)
+        keep_off = teammate_cost(lp.grid, mate, 1.4, weight)
         result = lp._plan(np.zeros(3), np.ones(lp.grid.shape), lp._local_xy, keep_off, mate)
         assert result.ok and result.target == len(lp.waypoints) - 1
         distances[weight] = np.min(np.hypot(*(result.path_map - mate[0]).T))
@@ -260,7 +281,7 @@ def test_coarse_target_search_finds_the_exact_plan_on_cluttered_ground(seed):
     optimal)."""
     from formation_planning.core.global_planner import inflate
     from formation_planning.core.grid import path_cost
-    from formation_planning.core.local_planner import clearance_cost
+    from formation_planning.core.local_planner import clearance_cost, obstacle_distance
     rng = np.random.default_rng(seed)
     planners = {dec: LocalPlanner(LocalParams(search_decimation=dec)) for dec in (1, 2)}
     grid, xy = planners[1].grid, planners[1]._local_xy
@@ -270,7 +291,7 @@ def test_coarse_target_search_finds_the_exact_plan_on_cluttered_ground(seed):
             raw |= np.hypot(xy[:, 0] - cx, xy[:, 1] - cy) < radius
     raw = raw.reshape(grid.shape)
     cost = cost_field(np.where(raw, 1.0, 0.1), inflate(raw, 0.35, grid.resolution))
-    keep_off = clearance_cost(raw, grid.resolution, 0.35, 1.5, 2.0)
+    keep_off = clearance_cost(obstacle_distance(raw), grid.resolution, 0.35, 1.5, 2.0)
     if seed >= 4:  # a wall across the way ahead, the path behind it cut off: a dead end for both
         cut = (np.abs(xy[:, 0] - 2.0) < 0.1).reshape(grid.shape)
         raw |= cut

@@ -191,6 +191,16 @@ def test_local_planner_pairs_fused_features_with_the_state_of_their_stamp(ros):
         assert len(seen) == 3 and node.stats['skipped_unpaired'] == 2 and node.pending is None
         node.on_fused_features(fused(1.0))                # late, but its state is still kept: paired
         assert len(seen) == 4 and seen[3][0] == 1.0
+        published = []
+        node.diag_pub.publish = published.append
+        node.on_diagnostics_timer()                       # the cycle and each of its stages, 4 cycles
+        values = {kv.key: float(kv.value) for kv in published[0].status[0].values
+                  if kv.key.endswith(('_ms_median', '_ms_p99'))}
+        stages = ('local_map', 'fov', 'gate_cost', 'plan')
+        assert set(values) == {'cycle_ms_median', 'cycle_ms_p99'} | {
+            f'stage_{s}_ms_{q}' for s in stages for q in ('median', 'p99')}
+        # each stage of a cycle takes at most the cycle, so its median is at most the cycle's (order statistics)
+        assert all(0 < values[f'stage_{s}_ms_median'] <= values['cycle_ms_median'] + 0.01 for s in stages)
     finally:
         node.destroy_node()
 

@@ -182,6 +182,7 @@ class MissionMonitor(Node):
         self.diag_cycle_ms: list[float] = []
         self.stage_ms: dict[str, list[float]] = collections.defaultdict(list)
         self.local_cycle = {'median': None, 'p99': None}
+        self.local_stages: dict[str, dict[str, float]] = {}  # local planner stages, its latest window [ms]
         self.md_batches: dict[str, int] = {}  # md_ekf's batches_<kind> cycle counts (its last diagnostics)
         self.scan_stamps: set[float] = set()
         self.state_stamps: set[float] = set()
@@ -478,6 +479,10 @@ class MissionMonitor(Node):
                 if 'cycle_ms_median' in values and 'local' in status.name:
                     self.local_cycle = {'median': float(values['cycle_ms_median']),
                                         'p99': float(values['cycle_ms_p99'])}
+                    self.local_stages = {
+                        key[6:-10]: {'median': float(value), 'p99': float(values[key[:-6] + 'p99'])}
+                        for key, value in values.items()
+                        if key.startswith('stage_') and key.endswith('_ms_median')}
                 if 'messages_dropped' in values:
                     self.diag_dropped = max(self.diag_dropped, int(values['messages_dropped']))
                 if status.name == 'sim' and 'lockstep_waits' in values:
@@ -580,6 +585,7 @@ class MissionMonitor(Node):
                                 ('state_to_local_map', self.state_to_map_ms))},
             'md_ekf_stage_ms': stage, 'md_ekf_batches': self.md_batches,
             'local_planner_cycle_ms': self.local_cycle,
+            'local_planner_stage_ms': self.local_stages,
             # compute only (no extraction, no DDS): md_ekf's whole update plus the local planner's cycle
             'leader_compute_ms': {
                 'median': (stage['total']['median'] + self.local_cycle['median'])

@@ -380,7 +380,7 @@ def test_mission_monitor_skips_malformed_diagnostics():
     from formation_sim.mission_monitor_node import MissionMonitor
     monitor = types.SimpleNamespace(diag_cycle_ms=[], stage_ms=collections.defaultdict(list),
                                     local_cycle={'median': None, 'p99': None}, diag_dropped=0, sim_timing={},
-                                    last_diagnostics={})
+                                    last_diagnostics={}, local_stages={})
 
     def status(name, message='', **values):
         return DiagnosticStatus(name=name, message=message,
@@ -392,6 +392,13 @@ def test_mission_monitor_skips_malformed_diagnostics():
                                   status('formation_control/leader', 'stopped: stretched', shape_error='3.2')])
     MissionMonitor.on_diagnostics(monitor, msg)
     assert monitor.sim_timing == {} and monitor.local_cycle['p99'] is None
+    staged = status('formation_planning/local_planner', cycle_ms_median='9.0', cycle_ms_p99='12.0',
+                    stage_plan_ms_median='3.5', stage_plan_ms_p99='5.0', stage_fov_ms_median='2.0')  # fov: no p99
+    MissionMonitor.on_diagnostics(monitor, DiagnosticArray(status=[staged]))
+    assert monitor.local_cycle == {'median': 9.0, 'p99': 12.0} and monitor.local_stages == {}  # skipped whole
+    staged.values = [kv for kv in staged.values if kv.key != 'stage_fov_ms_median']
+    MissionMonitor.on_diagnostics(monitor, DiagnosticArray(status=[staged]))
+    assert monitor.local_stages == {'plan': {'median': 3.5, 'p99': 5.0}}
     assert monitor.diag_dropped == 7
     # end_state keeps every node's last message (malformed ones too) with the values that say why it stood
     assert monitor.last_diagnostics['formation_control/leader'] == 'stopped: stretched; shape_error 3.2'

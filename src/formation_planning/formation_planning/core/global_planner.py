@@ -9,7 +9,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.sparse import csgraph
 
-from formation_planning.core.grid import GridGraph, GridSpec, path_from_predecessors
+from formation_planning.core.grid import GridGraph, GridSpec, block_reduce, path_from_predecessors
 
 STEPWISE_STEP = 0.01  # the paper's threshold increment [1]
 COARSE_FACTOR = 4  # block size of the bracketing pyramid level [cells]
@@ -167,11 +167,8 @@ def bottleneck_level(levels: np.ndarray, start: tuple[int, int], goal: tuple[int
     f = COARSE_FACTOR
     lo_b, hi_b = lower, levels.max()
     if h >= 4 * f and w >= 4 * f:
-        hp, wp = -(-h // f) * f, -(-w // f) * f
-        big = np.full((hp, wp), levels.max(), dtype=levels.dtype)
-        big[:h, :w] = levels
-        blocks = big.reshape(hp // f, f, wp // f, f)
-        cmax, cmin = blocks.max(axis=(1, 3)), blocks.min(axis=(1, 3))
+        top = levels.max()
+        cmax, cmin = block_reduce(levels, f, np.maximum, top), block_reduce(levels, f, np.minimum, top)
         cs, cg = (start[0] // f, start[1] // f), (goal[0] // f, goal[1] // f)
         for coarse, is_upper in ((cmax, True), (cmin, False)):
             cand = np.unique(coarse[coarse >= (lower if is_upper else coarse.min())])
@@ -371,13 +368,9 @@ def max_pool(observed: np.ndarray, grid: GridSpec, factor: int) -> tuple[np.ndar
     obs = np.asarray(observed, dtype=float)
     if factor <= 1:
         return obs, grid
-    h, w = obs.shape
-    hp, wp = -(-h // factor) * factor, -(-w // factor) * factor
-    pad = np.full((hp, wp), np.nan)
-    pad[:h, :w] = obs
-    blocks = pad.reshape(hp // factor, factor, wp // factor, factor)
-    known = np.isfinite(blocks).any(axis=(1, 3))
-    pooled = np.where(known, np.nanmax(np.where(np.isfinite(blocks), blocks, -np.inf), axis=(1, 3)), np.nan)
+    finite = np.isfinite(obs)
+    known = block_reduce(finite, factor, np.logical_or, False)
+    pooled = np.where(known, block_reduce(np.where(finite, obs, -np.inf), factor, np.maximum, -np.inf), np.nan)
     return pooled, GridSpec(grid.origin_x, grid.origin_y, grid.resolution * factor, pooled.shape[1],
                             pooled.shape[0])
 

@@ -12,7 +12,7 @@ from scipy.sparse import csgraph
 from formation_localization.core.features import FeatureSet
 
 from formation_planning.core.global_planner import grid_graph, inflate, max_pool, pooling_factor
-from formation_planning.core.grid import GridSpec, path_corners, path_cost, path_from_predecessors
+from formation_planning.core.grid import GridSpec, block_reduce, path_corners, path_cost, path_from_predecessors
 from formation_planning.core.rasterise import covariance_factor
 from formation_planning.core.risk_map import local_risk_map
 
@@ -74,13 +74,7 @@ def pool_cost(cost: np.ndarray, factor: int) -> np.ndarray:
     A block is as passable as its best cell, so a passage the full-resolution grid has stays open;
     the footprint-inflated obstacles are 2 r / res >= 14 cells thick, so no path leaks through them.
     """
-    h, w = cost.shape
-    hp, wp = -(-h // factor) * factor, -(-w // factor) * factor
-    if (hp, wp) != (h, w):
-        pad = np.full((hp, wp), np.inf)
-        pad[:h, :w] = cost
-        cost = pad
-    return cost.reshape(hp // factor, factor, wp // factor, factor).min(axis=(1, 3))
+    return block_reduce(np.asarray(cost, dtype=float), factor, np.minimum, np.inf)
 
 
 def total_cost(cost: np.ndarray, start: tuple[int, int], resolution: float,
@@ -252,38 +246,72 @@ def fov_probability(grid: GridSpec, rel_poses: np.ndarray, rel_cov: np.ndarray, 
                                   np.zeros((0, 2)), Occlusion(robot_radius=0.0), want_fov=True)[1]
 
 
-def clearance_cost(obstacle: np.ndarray, resolution: float, footprint: float, radius: float,
+def obstacle_distance(obstacle: np.ndarray) -> np.ndarray:
+    """Return each cell's Euclidean distance (H, W) [cells] to the nearest obstacle cell (inf if there is none).
+
+    One distance transform serves both the footprint (footprint_obstacles) and the clearance cost
+    (clearance_cost): the footprint's disc dilation took 0.5 ms of the cycle on its own.
+    """
+    if not np.any(obstacle):
+        return np.full(np.shape(obstacle), np.inf)
+    return ndimage.distance_transform_edt(~np.asarray(obstacle, dtype=bool))
+
+
+def footprint_obstacles(distance_cells: np.ndarray, radius: float, resolution: float) -> np.ndarray:
+    """Return the cells (H, W) within the footprint radius [m] of an obstacle cell: inflate(obstacle, radius).
+
+    inflate dilates by disc(r), the offsets with x^2 + y^2 <= r^2, r = ceil(radius / resolution); a
+    cell is in it iff its nearest obstacle cell lies within r cells (sqrt of a perfect square is exact).
+    """
+    r = int(np.ceil(radius / resolution - 1e-9))
+    return distance_cells <= max(r, 0) + 1e-9
+
+
+def clearance_cost(distance_cells: np.ndarray, resolution: float, footprint: float, radius: float,
                    weight: float) -> np.ndarray:
     """Return the cost factor (H, W) >= 1 that keeps paths off obstacles (beyond the paper's eq. 16).
 
-    1 + weight * clip((radius - d) / (radius - footprint), 0, 1), d the distance of a cell
-    from the nearest obstacle cell (Euclidean distance transform) [m], as a Nav2 inflation
+    1 + weight * clip((radius - d) / (radius - footprint), 0, 1), d = distance_cells * resolution the
+    distance of a cell from the nearest obstacle cell (obstacle_distance) [m], as a Nav2 inflation
     layer decays. The hard footprint inflation alone gave shortest paths that grazed its edge:
     round a door jamb with a 0.4 m robot disc 0.02 m from the jamb (door_opens: the leader's
     guard and repulsion stopped it in the door), and pure pursuit cuts a corner further still.
     """
-    if weight <= 0.0 or radius <= footprint or not np.any(obstacle):
-        return np.ones(obstacle.shape)
-    from scipy.ndimage import distance_transform_edt  # local: only the planners need scipy.ndimage
-    d = distance_transform_edt(~obstacle) * resolution
+    if weight <= 0.0 or radius <= footprint:
+        return np.ones(np.shape(distance_cells))
+    d = np.asarray(distance_cells) * resolution
     return 1.0 + weight * np.clip((radius - d) / (radius - footprint), 0.0, 1.0)
 
 
-def teammate_cost(cells_xy: np.ndarray, mates_xy: np.ndarray, radius: float, weight: float) -> np.ndarray:
-    """Return the cost factor (N,) >= 1 that keeps the leader's path off its teammates (beyond the paper).
+def teammate_cost(grid: GridSpec, mates_xy: np.ndarray, radius: float, weight: float) -> np.ndarray:
+    """Return the cost factor (H, W) >= 1 that keeps the leader's path off its teammates (beyond the paper).
 
-    1 + weight * clip(1 - d / radius, 0, 1), d the distance [m] of a cell centre (N, 2) from the
+    1 + weight * clip(1 - d / radius, 0, 1), d the distance [m] of a cell centre of grid from the
     nearest teammate centre (m, 2). Soft (never a blocked cell: a follower is an estimate and moves).
     When the leader turns back, its followers stand where it must drive; a path through a follower
     pressed against a wall left neither room to pass: the leader's guard stopped it in front of the
     follower and the follower's guard stopped its give-way into the wall until the time-out (the
     restart mission of tests/test_faults.py, 1 of 8 runs). This term bends the path round them.
+    Each teammate's cone is written in its radius' window only (the factor falls with d, so the max
+    over teammates is the nearest one's): ~3 000 cells each instead of the grid's 40 000.
     """
-    cells_xy = np.asarray(cells_xy, dtype=float).reshape(-1, 2)
     mates_xy = np.asarray(mates_xy, dtype=float).reshape(-1, 2)
-    if weight <= 0.0 or radius <= 0.0 or mates_xy.shape[0] == 0:
-        return np.ones(cells_xy.shape[0])
-    return 1.0 + weight * np.clip(1.0 - nearest_distance(cells_xy, mates_xy) / radius, 0.0, 1.0)
+    out = np.ones(grid.shape)
+    if weight <= 0.0 or radius <= 0.0:
+        return out
+    res = grid.resolution
+    for mx, my in mates_xy:
+        c0 = max(0, int(np.floor((mx - radius - grid.origin_x) / res)))
+        c1 = min(grid.width, int(np.ceil((mx + radius - grid.origin_x) / res)) + 1)
+        r0 = max(0, int(np.floor((my - radius - grid.origin_y) / res)))
+        r1 = min(grid.height, int(np.ceil((my + radius - grid.origin_y) / res)) + 1)
+        if c0 >= c1 or r0 >= r1:
+            continue  # the teammate's cone lies outside the grid
+        dx = grid.origin_x + (np.arange(c0, c1) + 0.5) * res - mx
+        dy = grid.origin_y + (np.arange(r0, r1) + 0.5) * res - my
+        d = np.sqrt(dy[:, None] ** 2 + dx[None, :] ** 2)
+        np.maximum(out[r0:r1, c0:c1], 1.0 + weight * np.clip(1.0 - d / radius, 0.0, 1.0), out=out[r0:r1, c0:c1])
+    return out
 
 
 def nearest_distance(points: np.ndarray, centres: np.ndarray) -> np.ndarray:
@@ -386,6 +414,8 @@ class LocalPlanner:
         self.rng = np.random.default_rng(self.p.seed)
         self.grid = GridSpec.around(0.0, 0.0, self.p.size, self.p.size, self.p.resolution)
         self._local_xy = self.grid.centres().reshape(-1, 2)
+        self._xs = self.grid.origin_x + (np.arange(self.grid.width) + 0.5) * self.grid.resolution  # column centres
+        self._ys = self.grid.origin_y + (np.arange(self.grid.height) + 0.5) * self.grid.resolution  # row centres
         d = np.hypot(self._local_xy[:, 0], self._local_xy[:, 1]).reshape(self.grid.shape)
         self._own = d <= self.p.footprint_radius  # the leader's footprint in the local grid
         self.memory: np.ndarray | None = None  # world-anchored observed risk, NaN = never seen
@@ -441,12 +471,36 @@ class LocalPlanner:
         factor = 1 if self.prior is None else pooling_factor(grid.resolution, self.prior[1].resolution)
         return max_pool(self.memory[r0:r1, c0:c1], sub, factor)
 
-    def _lookup(self, values: np.ndarray, grid: GridSpec, xy: np.ndarray, fill: float) -> np.ndarray:
-        """Return values at points xy (N, 2) by nearest cell, fill outside."""
-        r, c, inside = grid.cell_of(xy)
-        out = np.full(xy.shape[0], fill, dtype=float)
-        out[inside] = values[r[inside], c[inside]]
-        return out
+    def _map_xy(self, leader: np.ndarray) -> np.ndarray:
+        """Return the local grid's cell centres in the map frame (N, 2) [m]: leader ⊕ cell.
+
+        Separable (a cell's x depends on its column, y on its row): 0.15 ms against 1.3 ms for the
+        (N, 2) @ (2, 2) product on the 40 000 cells.
+        """
+        c, s = np.cos(leader[2]), np.sin(leader[2])
+        xs, ys = self._xs, self._ys
+        mx = (c * xs)[None, :] - (s * ys)[:, None] + float(leader[0])
+        my = (s * xs)[None, :] + (c * ys)[:, None] + float(leader[1])
+        return np.stack([mx, my], axis=-1).reshape(-1, 2)
+
+    def _prior_at(self, map_xy: np.ndarray, mr: np.ndarray, mc: np.ndarray, inside: np.ndarray) -> np.ndarray:
+        """Return the prior risk (N,) at map points (0 without a prior or outside it).
+
+        The memory is laid on the prior's grid (_ensure_memory): when its cells split the prior's
+        evenly, a point's prior cell is its memory cell // the ratio (no second cell_of).
+        """
+        if self.prior is None:
+            return np.zeros(len(map_xy))
+        values, pg = self.prior
+        k = pg.resolution / self.memory_grid.resolution
+        if abs(k - round(k)) < 1e-9 and (pg.origin_x, pg.origin_y) == (self.memory_grid.origin_x,
+                                                                        self.memory_grid.origin_y):
+            k = int(round(k))
+            r, c = mr // k, mc // k
+            inside = inside & (r < pg.height) & (c < pg.width)
+        else:
+            r, c, inside = pg.cell_of(map_xy)
+        return np.where(inside, values.reshape(-1).take(np.where(inside, r * pg.width + c, 0)), 0.0)
 
     def sensors(self, robots: int) -> list[list[tuple[float, float]]]:
         """Return each robot's lasers (range [m], half fov [rad]): SICK on all, the Hokuyo on followers."""
@@ -483,22 +537,19 @@ class LocalPlanner:
         # the first occluder: nearest upsampling is safe.
         seen = np.repeat(np.repeat(seen_c, f, axis=0), f, axis=1)[:grid.height, :grid.width]
         t2 = time.perf_counter()
-        c, s = np.cos(leader[2]), np.sin(leader[2])
-        map_xy = self._local_xy @ np.array([[c, s], [-s, c]]) + np.asarray(leader[:2], dtype=float)  # leader ⊕ cell
-        mr, mc, inside = self.memory_grid.cell_of(map_xy)
-        cell = mr * self.memory_grid.width + mc  # flat memory index (valid where inside)
+        map_xy = self._map_xy(leader)
+        mg = self.memory_grid
+        mr, mc, inside = mg.cell_of(map_xy)
+        # Flat indices and take() rather than boolean-mask gathers: ~10x faster on the 40 000 cells.
+        cell = np.where(inside, mr * mg.width + mc, 0)  # flat memory index (0 where outside: masked below)
         flat = self.memory.reshape(-1)  # a view: writes go to the memory
         obs = observed.risk.reshape(-1).astype(np.float32)
         clear = (seen >= p.seen_probability).reshape(-1) & inside
         flat[cell[clear]] = obs[clear]
         hit = (obs > p.obstacle_risk) & inside & ~clear
         flat[cell[hit]] = np.fmax(flat[cell[hit]], obs[hit])
-        mem = np.full(len(map_xy), np.nan)
-        mem[inside] = flat[cell[inside]]
-        if self.prior is not None:
-            fallback = self._lookup(self.prior[0], self.prior[1], map_xy, 0.0)
-        else:
-            fallback = np.zeros(len(map_xy))
+        mem = np.where(inside, flat.take(cell), np.nan)
+        fallback = self._prior_at(map_xy, mr, mc, inside)
         known = np.isfinite(mem)
         # Never-seen cells take the prior risk; a mapped wall stays an obstacle until the lasers have
         # free-space evidence through it (an opened door with the corridor's far wall behind it).
@@ -507,13 +558,14 @@ class LocalPlanner:
         # except inside the leader's own footprint, where only the cells themselves block (it must be
         # able to leave a wall it stands near).
         raw = risk > p.obstacle_risk
-        obstacle = inflate(raw, p.footprint_radius, grid.resolution)
+        distance = obstacle_distance(raw)
+        obstacle = footprint_obstacles(distance, p.footprint_radius, grid.resolution)  # = inflate(raw, ...)
         obstacle[self._own] = raw[self._own]
         cost = cost_field(risk, obstacle)
-        keep_off = clearance_cost(raw, grid.resolution, p.footprint_radius, p.clearance_radius, p.clearance_weight)
+        keep_off = clearance_cost(distance, grid.resolution, p.footprint_radius, p.clearance_radius,
+                                  p.clearance_weight)
         mates = np.asarray(rel_poses, dtype=float).reshape(-1, 3)[1:, :2]  # leader frame, as the grid
-        keep_off = keep_off * teammate_cost(self._local_xy, mates, p.teammate_radius,
-                                            p.teammate_weight).reshape(grid.shape)
+        keep_off = keep_off * teammate_cost(grid, mates, p.teammate_radius, p.teammate_weight)
         t3 = time.perf_counter()
         result = self._plan(leader, cost, map_xy, keep_off, mates)
         t4 = time.perf_counter()

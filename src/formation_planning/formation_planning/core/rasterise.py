@@ -66,7 +66,8 @@ def sampled_points(features: FeatureSet, sampled: np.ndarray, lines: np.ndarray,
     A sampled line (rho', alpha') is cut by projecting the nominal end points onto it.
     """
     pts = np.flatnonzero(features.types == POINT)
-    out = [sampled[:, pts, :]]
+    out = np.empty((sampled.shape[0], pts.size + slot.size, 2))  # filled in place: no stack / concatenate copies
+    out[:, :pts.size] = sampled[:, pts, :]
     if lines.size:
         rho = sampled[:, lines, 0]
         alpha = sampled[:, lines, 1]
@@ -76,8 +77,9 @@ def sampled_points(features: FeatureSet, sampled: np.ndarray, lines: np.ndarray,
         d1 = ep[:, 2] * nx + ep[:, 3] * ny - rho
         x0, y0 = ep[:, 0] - d0 * nx, ep[:, 1] - d0 * ny  # (S, L) sampled segment ends
         dx, dy = ep[:, 2] - d1 * nx - x0, ep[:, 3] - d1 * ny - y0
-        out.append(np.stack([x0[:, slot] + t * dx[:, slot], y0[:, slot] + t * dy[:, slot]], axis=-1))
-    return np.concatenate(out, axis=1)
+        np.add(x0[:, slot], t * dx[:, slot], out=out[:, pts.size:, 0])
+        np.add(y0[:, slot], t * dy[:, slot], out=out[:, pts.size:, 1])
+    return out
 
 
 def count_cells(points: np.ndarray, grid: GridSpec) -> np.ndarray:
