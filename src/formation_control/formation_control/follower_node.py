@@ -21,9 +21,10 @@ from sensor_msgs.msg import LaserScan
 
 from formation_control.core import se2
 from formation_control.core.give_way import give_way_force, path_ahead
+from formation_control.core.formation_frame import shifted_frame
 from formation_control.core.recovery import RecoveryParams, StuckMonitor
-from formation_control.core.safety import (GuardState, base_speed, carry_points, disc_outline, guard_command,
-                                           integrate_commands, pose_at_stamp, scan_geometry_ok, scan_to_points,
+from formation_control.core.safety import (GuardState, base_speed, carry_points, carry_state, disc_outline,
+                                           guard_command, integrate_commands, pose_at_stamp, scan_geometry_ok, scan_to_points,
                                            teammate_sigma, without_teammates)
 from formation_control.core.spring_damper import Formation, MovingMemory, cap_norm, follower_step, moving_points
 from formation_control.core.state_check import StateRejected, check_formation_state
@@ -110,6 +111,7 @@ class FollowerNode(Node):
         self._velocities = None       # (m,2) finite-difference velocities [m/s]
         self._pose_hist: deque = deque(maxlen=POSE_HISTORY)  # (state stamp, own pose (3,))
         self._scans: deque = deque(maxlen=SCAN_HISTORY)  # (stamp, own pose or None, points (k,2))
+        self._guard_scan: tuple[float, np.ndarray] | None = None  # the newest scan with its teammate returns
         self._sight_cache: dict[float, np.ndarray] = {}  # scan stamp -> its sight points in the map frame
         self._scan_rx = -np.inf
         self._path = None             # the leader's path ahead (k,2), map frame (/formation/path_ahead)
@@ -220,13 +222,15 @@ class FollowerNode(Node):
         pts = scan_to_points(np.asarray(msg.ranges), msg.angle_min, msg.angle_increment,
                              msg.range_min, msg.range_max)
         pts[:, 0] += self._laser_x
+        stamp = stamp_seconds(msg.header.stamp)
+        self._guard_scan = (stamp, pts)
         own = None
         if self._state is not None:
             index = self._state.robot_ids.index(self._robot_id)
             own = self._state.poses[index].copy()
             # Teammates leave the scan now (their returns would be differenced as moving points later).
             pts = self._drop_teammates(pts, self._state, index)
-        self._scans.append((stamp_seconds(msg.header.stamp), own, pts))
+        self._scans.append((stamp, own, pts))
         self._scan_rx = self._now()
 
     def _stop(self, reason: str, detail: str) -> None:
@@ -268,35 +272,43 @@ class FollowerNode(Node):
         pose_then = self._pose_at(stamp, pose_then)
         # The scan is up to a SICK period old: carry it into the current pose (guard and forces use it now).
         points = self._drop_teammates(carry_points(points, pose_then, state.poses[index]), state, index)
-        # The guard sees the scan (teammate returns dropped) plus the teammates' full discs from the state.
-        # Each teammate also where it will be in TEAMMATE_LOOKAHEAD s (the guard of one robot alone, for a
-        # static obstacle, let two followers driving at each other collide in formation_sim).
-        # All of it where the robots are now: the state is up to a SICK period old (integrate_commands).
+        # Everything where the robots are now, not at the state's stamp (0.25-0.75 s old: safety.carry_state):
+        # this robot by its commands since (integrate_commands), teammates and the formation frame by their
+        # velocities. The guard sees the scan (teammate returns dropped) plus the teammates' full discs, each
+        # also where it will be in TEAMMATE_LOOKAHEAD s (the guard of one robot alone, for a static obstacle,
+        # let two followers driving at each other collide in formation_sim).
         age = now - self._state_stamp
         own_now = integrate_commands(state.poses[index], self._cmd_hist, self._state_stamp, now)
-        mate_velocities = np.delete(self._velocities, index, axis=0)
-        others = np.delete(state.poses, index, axis=0)
-        others[:, :2] += max(age, 0.0) * mate_velocities
+        poses_now = carry_state(state.poses, self._velocities, index, own_now, age)
+        frame_now, track_now = shifted_frame(self._frame, self._trail.track(), poses_now[0, :2] - state.poses[0, :2])
+        others = np.delete(poses_now, index, axis=0)
         ahead = others.copy()
-        ahead[:, :2] += TEAMMATE_LOOKAHEAD * mate_velocities
+        ahead[:, :2] += TEAMMATE_LOOKAHEAD * np.delete(self._velocities, index, axis=0)
         mates = se2.relative(own_now, np.concatenate([others, ahead]))[:, :2]
         mate_radius = self._params.robot_radius + np.tile(teammate_sigma(state.covariance, state.relative, index), 2)
-        guard_points = np.concatenate([carry_points(points, state.poses[index], own_now),
-                                       disc_outline(mates, mate_radius)])
         moving = self._moving_mask(points, stamp, state.poses[index])
         pts3 = np.zeros((points.shape[0], 3))
         pts3[:, :2] = points
         moving = self._memory.update(now, se2.compose(state.poses[index], pts3)[:, :2], moving,
                                      np.hypot(points[:, 0], points[:, 1]))
+        points = carry_points(points, state.poses[index], own_now)  # the same points, seen from now
+        # The guard keeps the teammates' returns: a teammate that has moved since the state's stamp is where
+        # the scan shows it, not where the late state (and the velocity it had then) puts its disc. Two
+        # followers turning towards each other at the start of a lossy mission touched (two-host test,
+        # session 19) while each guard saw the other's disc where it had been. As the leader's guard does.
+        raw_stamp, raw = self._guard_scan if self._guard_scan is not None else (None, None)
+        seen_now = (carry_points(carry_points(raw, pose_then, state.poses[index]), state.poses[index], own_now)
+                    if raw_stamp == stamp else points)
+        guard_points = np.concatenate([seen_now, disc_outline(mates, mate_radius)])
         # The column a narrow passage blends towards lies along the leader's track (formation_frame).
         column = self._trail.track_column(self._spacing, n)
-        sight = self._recent_points(state.poses[index], now_stamp=stamp)
+        sight = self._recent_points(own_now, now_stamp=stamp)
         recovering = self._stuck.update(now, float(self._cmd[0]))  # the last command sent (guard included)
         self._counters['recovery_ticks'] += int(recovering)
         v, w, clamped, self._u, self._blend = follower_step(
-            index, state.poses, self._velocities, self._frame_omega, self._shape, column, points,
-            self._cmd, self._u, self._blend, self._dt, self._params, moving, self._frame, self._trail.track(),
-            np.concatenate([points, sight]), self._give_way_force(state.poses, index, now), recovering)
+            index, poses_now, self._velocities, self._frame_omega, self._shape, column, points,
+            self._cmd, self._u, self._blend, self._dt, self._params, moving, frame_now, track_now,
+            np.concatenate([points, sight]), self._give_way_force(poses_now, index, now), recovering)
         v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard,
                                              base_speed(self._cmd_hist, now, self._guard.decel))
         # Last line of defence: whatever the controller returned, never publish beyond the limits.

@@ -277,11 +277,14 @@ class LeaderNode(Node):
         pts3[:, :2] = points
         moving = self._memory.update(now, se2.compose(state.poses[0], pts3)[:, :2], moving,
                                      np.hypot(points[:, 0], points[:, 1]))
+        # Pursuit from where the leader is now, not from the state's stamp (0.25-0.75 s old: the followers'
+        # reason, safety.carry_state); the same points, seen from there.
+        points = carry_points(points, state.poses[0], own_now)
         # Standing for pass_wait: sidestep teammates ahead until the guard's band clears them (pass_force).
         passing = self._passing.update(now, float(self._cmd[0]))  # the last command sent (guard included)
         self._counters['pass_ticks'] += int(passing)
         mate_need = passing_distance(self._guard, mate_radius)
-        v, w, reached, clamped, self._u = leader_step(self._path, state.poses[0], self._shape_err, points,
+        v, w, reached, clamped, self._u = leader_step(self._path, own_now, self._shape_err, points,
                                                       self._cmd, self._u, self._dt, self._leader, self._params,
                                                       moving, state.poses[1:, :2] if passing else None, mate_need)
         v, w, guard_state, _ = guard_command(v, w, guard_points, self._guard,
@@ -294,7 +297,7 @@ class LeaderNode(Node):
         self._counters['guard_slow'] += int(guard_state == GuardState.SLOW)
         self._counters['guard_stop'] += int(guard_state == GuardState.STOP)
         self._counters['commands'] += 1
-        _, self._segment = carrot_point(self._path, state.poses[0], self._leader.lookahead)
+        _, self._segment = carrot_point(self._path, own_now, self._leader.lookahead)
         at_path_end = reached
         # The local path ends at a waypoint of the global plan; only the plan's last one is the goal. Short
         # of it the leader waits at the local path's end for the next local path (never latches there).
@@ -311,7 +314,7 @@ class LeaderNode(Node):
         self._publish_status(MissionStatus.REACHED if reached else MissionStatus.EXECUTING)
         if self._ahead_pub is not None and not now - self._ahead_sent < AHEAD_PERIOD:
             self._ahead_sent = now
-            ahead = resample(path_ahead(self._path, state.poses[0, :2], self._ahead_length), self._ahead_step)
+            ahead = resample(path_ahead(self._path, own_now[:2], self._ahead_length), self._ahead_step)
             self._ahead_pub.publish(path_msg(ahead, Header(frame_id='map', stamp=self.get_clock().now().to_msg())))
 
     def _publish_status(self, state: int) -> None:

@@ -127,3 +127,16 @@ def test_a_follower_cut_off_from_its_slot_goes_to_the_track_point_in_sight():
     # A slot in sight is kept.
     assert track_target(np.array([1.0, 0.5, np.pi / 2]), frame, slot, track, np.zeros((0, 2)), 0.3) == \
         pytest.approx(slot)
+
+
+def test_a_shifted_frame_keeps_the_track_where_it_was_driven():
+    from formation_control.core import se2
+    from formation_control.core.formation_frame import shifted_frame
+    frame = np.array([2.0, 1.0, np.pi / 2])
+    track = (np.array([[0.0, 0.0], [-1.0, 0.0], [-2.0, 0.5]]), np.array([0.0, 1.0, 2.1]))
+    moved, (points, arc) = shifted_frame(frame, track, np.array([0.0, 0.3]))   # the leader drove 0.3 m north
+    np.testing.assert_allclose(moved, [2.0, 1.3, np.pi / 2])
+    in_map = lambda f, p: se2.compose(f, np.c_[p, np.zeros(len(p))])[:, :2]
+    np.testing.assert_allclose(in_map(moved, points), in_map(frame, track[0]), atol=1e-12)
+    np.testing.assert_allclose(points[:, 0], track[0][:, 0] - 0.3, atol=1e-12)   # 0.3 m further back along it
+    np.testing.assert_allclose(arc, track[1] + 0.3)

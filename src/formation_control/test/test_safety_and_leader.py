@@ -314,3 +314,18 @@ def test_a_braking_base_does_not_turn_into_the_jamb_it_coasts_past():
     assert safety.guard_command(0.0, omega, jamb, G)[1] == omega
     # Nothing on the coast's arc: the turn stays.
     assert safety.guard_command(0.0, omega, np.array([[3.0, 0.0]]), G, v_base)[1] == omega
+
+
+def test_carry_state_moves_teammates_by_their_velocity_and_puts_me_where_my_commands_took_me():
+    from formation_control.core.safety import MAX_CARRY_AGE, carry_state
+    poses = np.array([[1.0, 0.0, 0.1], [0.0, 1.0, 0.2], [0.0, -1.0, -0.3]])
+    velocities = np.array([[0.5, 0.0], [0.0, -0.2], [0.4, 0.4]])
+    own_now = np.array([0.3, 1.1, 0.5])
+    out = carry_state(poses, velocities, 1, own_now, 0.5)
+    np.testing.assert_allclose(out[0], [1.25, 0.0, 0.1])
+    np.testing.assert_allclose(out[1], own_now)
+    np.testing.assert_allclose(out[2], [0.2, -0.8, -0.3])
+    np.testing.assert_allclose(poses[0], [1.0, 0.0, 0.1])                    # the state itself is not changed
+    far = carry_state(poses, velocities, 1, own_now, 10.0)                   # never beyond MAX_CARRY_AGE
+    np.testing.assert_allclose(far[0, :2], poses[0, :2] + MAX_CARRY_AGE * velocities[0])
+    np.testing.assert_allclose(carry_state(poses, velocities, 1, own_now, -1.0)[[0, 2]], poses[[0, 2]])

@@ -102,3 +102,22 @@ def test_without_the_pass_force_the_turn_round_deadlocks():
                                    leader_params=LeaderParams(pass_gain=0.0))
     assert not m['reached'] and m['leader_x_at_30s'] > 3.5 and m['guard_stops'] > 100
 
+
+
+def test_a_late_state_carried_to_now_keeps_the_triangle_in_its_lanes():
+    """The controllers steer on a state 0.5 s old (30 % loss, 200 +- 200 ms late): carried to now, the triangle
+    keeps its shape and pace in a 3 m corridor; steering on the old poses (the ablation) it weaves and stretches."""
+    carried = sc.run_late_state(0.5, carry=True)
+    stale = sc.run_late_state(0.5, carry=False)
+    assert carried['reached'] and carried['min_clearance'] > 0.1 and carried['min_robot_distance'] > 1.0
+    assert carried['max_shape_error'] < 1.0, carried['max_shape_error']          # measured 0.65 m
+    assert carried['heading_p95'] < 0.7, carried['heading_p95']                  # 0.52 rad (fresh state: 0.28)
+    assert carried['leader_x_at_20s'] > 11.0, carried['leader_x_at_20s']         # 11.6 m (fresh: 11.7)
+    assert stale['max_shape_error'] > 1.5 and stale['heading_p95'] > 1.2, stale  # 2.03 m, 1.76 rad
+    assert not stale['reached']
+
+
+def test_a_fresh_state_is_not_changed_by_carrying():
+    """state_delay 0 is the plain simulation: carry or not, the same trajectory."""
+    a, b = sc.run_late_state(0.0, carry=True, duration=15.0), sc.run_late_state(0.0, carry=False, duration=15.0)
+    np.testing.assert_array_equal(a['result'].poses, b['result'].poses)

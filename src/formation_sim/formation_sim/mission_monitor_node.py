@@ -101,6 +101,31 @@ def publish_time(info: dict) -> float:
 STAMP_TIMES_KEPT = 100  # scan stamps a stamp -> wall time table holds before its oldest half goes [1]
 
 
+MISSION_STATES = frozenset((MissionStatus.IDLE, MissionStatus.PLANNING, MissionStatus.EXECUTING,
+                            MissionStatus.REPLANNING, MissionStatus.REACHED, MissionStatus.FAILED))
+# The global planner counts its replans one by one. Its status topic keeps the last 10 (STATUS_QOS), so
+# a monitor may miss a few (discovery, a burst); more than this at once is not a count it published.
+MAX_REPLAN_STEP = 10
+MAX_WAYPOINTS = 100_000  # a global path of 0.2 m steps 20 km long: no mission here comes near
+
+
+def status_problem(msg: MissionStatus, replans_so_far: int | None) -> str | None:
+    """Return why a mission status cannot be a planner's (fuzzed, corrupted), or None if plausible.
+
+    The monitor scores the mission, so it keeps only what a planner could have said: a status with an
+    unknown state, a waypoint outside its own waypoint count, or (replans_so_far given: the global
+    planner's count) a replan count that goes back or leaps is dropped. Issue 8's fuzzer publishes such
+    statuses; kept, they faked summary.json's replans and shortcut jump.
+    """
+    if msg.state not in MISSION_STATES:
+        return f'unknown state {msg.state}'
+    if msg.waypoint_count > MAX_WAYPOINTS or not -1 <= msg.current_waypoint < max(msg.waypoint_count, 1):
+        return f'waypoint {msg.current_waypoint} of {msg.waypoint_count}'
+    if replans_so_far is not None and not replans_so_far <= msg.replans <= replans_so_far + MAX_REPLAN_STEP:
+        return f'replans {msg.replans} after {replans_so_far}'
+    return None
+
+
 def keep_newest(times_by_stamp: dict[float, float], limit: int = STAMP_TIMES_KEPT) -> None:
     """Drop the older half of a stamp-keyed table once it holds more than limit stamps (bounded memory)."""
     if len(times_by_stamp) > limit:
@@ -158,6 +183,7 @@ class MissionMonitor(Node):
         self.collisions = 0
         self.collision_events: list[dict] = []  # what each collision was with (contact_gaps at the time)
         self.replans = 0
+        self.statuses_rejected: collections.Counter = collections.Counter()  # by topic (status_problem)
         self.risk_threshold = float('nan')
         self.mission_state = -1
         self.mission_reason = ''
@@ -377,8 +403,20 @@ class MissionMonitor(Node):
                                     + ', '.join(f'{a}-{b} {g:.3f} m' for a, b, g in gaps[:3]))
         self.collisions = max(self.collisions, count)
 
+    def reject_status(self, topic: str, msg: MissionStatus, replans_so_far: int | None) -> bool:
+        """Count and warn (throttled) about an implausible status; return True if it is to be dropped."""
+        problem = status_problem(msg, replans_so_far)
+        if problem is None:
+            return False
+        self.statuses_rejected[topic] += 1
+        self.get_logger().warn(f'{topic}: status rejected ({problem}); {self.statuses_rejected[topic]} so far',
+                               throttle_duration_sec=5.0)
+        return True
+
     def on_status(self, msg: MissionStatus) -> None:
         """Track replans, the chosen threshold and the global planner's state."""
+        if self.reject_status('/mission/status', msg, self.replans):
+            return
         leader = self.latest_truth(self.robot_ids[0])
         if msg.replans > self.replans and leader is not None:
             self.replan_points.append(leader[:2].tolist())
@@ -390,6 +428,8 @@ class MissionMonitor(Node):
 
     def on_local_status(self, msg: MissionStatus) -> None:
         """Track the local planner's target waypoint and its forward jumps (Fig. 4 shortcut)."""
+        if self.reject_status('/planning/local_status', msg, None):
+            return
         target = int(msg.current_waypoint)
         if msg.state == MissionStatus.EXECUTING and target >= 0:
             if self.target_waypoint >= 0 and target - self.target_waypoint > self.max_waypoint_jump:
@@ -599,6 +639,7 @@ class MissionMonitor(Node):
             'state_samples': len(self.samples), 'states_received': self.states_received,
             'max_waypoint_jump': self.max_waypoint_jump, 'shortcut_points': self.shortcut_points,
             'door_distance_m': self.door_distances(), 'global_plans': len(self.global_paths),
+            'statuses_rejected': dict(self.statuses_rejected),
             'last_mission_state': self.mission_state, 'last_mission_reason': self.mission_reason,
             'end_state': self.end_state(),
             'laps': {'enabled': self.laps, 'goals': self.lap_goals.tolist(), 'legs_completed': self.legs_completed,

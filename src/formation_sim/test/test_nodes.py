@@ -436,3 +436,40 @@ def test_mission_monitor_describes_what_a_collision_was_with():
     event = monitor.collision_events[0]
     assert event['t'] == 9.5 and event['count'] == 1
     assert event['smallest_gaps_m'][0] == ['robot0', 'wall', pytest.approx(-0.4, abs=1e-3)]
+
+
+def test_mission_monitor_drops_statuses_no_planner_could_publish():
+    """Fuzzed statuses (unknown state, leaping replans, waypoint beyond its count) leave the score alone."""
+    import collections
+    import types
+    from formation_msgs.msg import MissionStatus
+    from formation_sim.mission_monitor_node import MissionMonitor, status_problem
+    warned = []
+    monitor = types.SimpleNamespace(replans=0, replan_points=[], risk_threshold=float('nan'), mission_state=-1,
+                                    mission_reason='', statuses_rejected=collections.Counter(),
+                                    latest_truth=lambda r: np.array([1.0, 2.0, 0.0]), robot_ids=['robot0'],
+                                    target_waypoint=-1, current_waypoint=-1, max_waypoint_jump=0,
+                                    shortcut_points=[], local_reason='',
+                                    get_logger=lambda: types.SimpleNamespace(
+                                        warn=lambda text, **kw: warned.append(text)))
+    monitor.reject_status = lambda topic, msg, so_far: MissionMonitor.reject_status(monitor, topic, msg, so_far)
+
+    def status(state=MissionStatus.EXECUTING, replans=0, waypoint=0, count=50):
+        return MissionStatus(state=state, replans=replans, current_waypoint=waypoint, waypoint_count=count,
+                             risk_threshold=0.1)
+    MissionMonitor.on_status(monitor, status(replans=1))                  # a real replan: counted
+    assert monitor.replans == 1 and monitor.replan_points == [[1.0, 2.0]]
+    for fuzzed in (status(replans=4294967295), status(state=200, replans=2), status(waypoint=50),
+                   status(waypoint=-7), status(count=4294967295, waypoint=2**31 - 1)):
+        assert status_problem(fuzzed, 1) is not None
+        MissionMonitor.on_status(monitor, fuzzed)
+    assert monitor.replans == 1 and len(monitor.replan_points) == 1 and monitor.mission_state == MissionStatus.EXECUTING
+    assert monitor.statuses_rejected['/mission/status'] == 5 and len(warned) == 5
+    MissionMonitor.on_status(monitor, status(replans=1, state=MissionStatus.REACHED))   # the same count again: kept
+    assert monitor.mission_state == MissionStatus.REACHED and monitor.replans == 1
+    assert status_problem(status(replans=11), 1) is None and status_problem(status(replans=12), 1) is not None
+    # the local planner's status: its own replan requests are not the global count, its waypoint is checked
+    MissionMonitor.on_local_status(monitor, status(waypoint=10, replans=999))
+    MissionMonitor.on_local_status(monitor, status(waypoint=2**31 - 1, count=2**31))   # a fuzzed leap ahead
+    assert monitor.current_waypoint == 10 and monitor.max_waypoint_jump == 0
+    assert monitor.statuses_rejected['/planning/local_status'] == 1

@@ -32,6 +32,24 @@ COLUMN_FOLLOWERS = 4  # the nodes keep enough track for a column of this many fo
 TRACK_MARGIN = 3.0    # ... and this much more behind the last one: where a follower cut off from its slot goes [m]
 
 
+def shifted_frame(frame: np.ndarray, track: tuple[np.ndarray, np.ndarray],
+                  displacement: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """Return the formation frame moved by the leader's displacement (2,, map) and its track in it.
+
+    The state's leader has driven on since the state's stamp (safety.carry_state): the slots move with
+    it, the heading is kept. The track (points (m,2) in the frame, arc lengths (m,), TrailFrame.track)
+    stays where it was driven in the map, so its points are re-expressed in the moved frame and lie
+    that much further back along it.
+    """
+    frame = np.asarray(frame, dtype=float)
+    d = np.asarray(displacement, dtype=float)
+    c, s = np.cos(frame[2]), np.sin(frame[2])
+    along = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])  # the displacement in the frame
+    points, arc = track
+    return (np.array([frame[0] + d[0], frame[1] + d[1], frame[2]]),
+            (np.asarray(points, dtype=float) - along, np.asarray(arc, dtype=float) + float(np.hypot(*d))))
+
+
 class TrailFrame:
     """Keeps the leader's recent track and returns the formation frame (x, y, heading) for each leader pose."""
 

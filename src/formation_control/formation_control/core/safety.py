@@ -265,6 +265,27 @@ def integrate_commands(pose: np.ndarray, commands, t_from: float, t_to: float) -
     return pose
 
 
+MAX_CARRY_AGE = 1.0  # a state older than this is not carried further (the nodes stop at their stale timeout) [s]
+
+
+def carry_state(poses: np.ndarray, velocities: np.ndarray, index: int, own_now: np.ndarray,
+                age: float) -> np.ndarray:
+    """Return the formation state's poses (n,3, map) carried to now, for the control laws.
+
+    The state is the estimate at a scan's stamp: 0.25 s old on arrival in a nominal run, 0.5-0.75 s
+    with 30 % of the observations lost and 200 +- 200 ms late. Steering on it is feedback through a
+    delay: in the core simulation a 0.5 s old state made the followers weave (95th percentile of
+    |heading| 1.78 rad against 0.28 rad fresh) and stretched the triangle to 2.25 m of shape error
+    in a 3 m corridor. Robot ``index`` is put at own_now (its pose carried by its own commands since
+    the stamp, integrate_commands); every other robot moves by its velocity (n,2, map) for ``age``
+    [s] (at most MAX_CARRY_AGE), heading kept. The guard sees its teammates the same way.
+    """
+    out = np.array(poses, dtype=float)
+    out[:, :2] += min(max(float(age), 0.0), MAX_CARRY_AGE) * np.asarray(velocities, dtype=float)
+    out[index] = own_now
+    return out
+
+
 def pose_at_stamp(history, stamp: float, fallback: np.ndarray | None, commands,
                   slack: float = 0.5, ahead: float = 1.0) -> np.ndarray | None:
     """Return the robot's pose at a scan's ``stamp`` from its state history ((stamp, pose) oldest first).

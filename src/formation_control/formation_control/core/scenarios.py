@@ -168,3 +168,25 @@ def run_corridor_turn_round(teammate_margin: float = 0.0, duration: float = 120.
                                 teammate_margin=teammate_margin, leader_params=leader_params)
     at_30 = min(int(np.searchsorted(result.t, 30.0 - 1e-9)), len(result.t) - 1)
     return {**_metrics(result), 'leader_x_at_30s': float(result.poses[at_30, 0, 0]), 'result': result}
+
+
+def run_late_state(state_delay: float, carry: bool = True, duration: float = 50.0) -> dict:
+    """The missions' 1.65 m triangle down a 3 m corridor, its controllers steering on a late state; metrics.
+
+    The formation state reaches the controllers 0.25-0.75 s after its scan's stamp (0.25 s nominal,
+    up to 0.75 s with 30 % of the observations lost and 200 +- 200 ms late; safety.carry_state).
+    simulate_formation's state_delay feeds them poses that old, carried to now (carry) or not.
+    Metrics as _metrics plus the followers' 95th-percentile |heading| while driving (the path is
+    along +x, so this is how much they weave) [rad] and the leader's x at 20 s.
+    """
+    formation = Formation.regular(3, 1.65)
+    poses = np.zeros((3, 3))
+    poses[:, :2] = formation.offsets + [2.0, 0.0]
+    walls = np.concatenate([wall_points(-2.0, 1.5, 60.0, 1.5), wall_points(-2.0, -1.5, 60.0, -1.5)])
+    result = simulate_formation(formation, poses, np.array([[2.0, 0.0], [24.0, 0.0]]), duration,
+                                obstacles=lambda t: walls, sensor_range=8.0, leader_params=LeaderParams(lookahead=2.0),
+                                state_delay=state_delay, carry=carry)
+    driving = result.t < 35.0   # before the goal (x = 24 at 0.5 m/s from x = 2 is 44 s; stopped robots turn)
+    at_20 = min(int(np.searchsorted(result.t, 20.0 - 1e-9)), len(result.t) - 1)
+    return {**_metrics(result), 'heading_p95': float(np.percentile(np.abs(result.poses[driving, 1:, 2]), 95)),
+            'leader_x_at_20s': float(result.poses[at_20, 0, 0]), 'result': result}

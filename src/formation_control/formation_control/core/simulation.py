@@ -8,17 +8,19 @@ integrated exactly as a unicycle arc (formation_model.unicycle_increment).
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
 from formation_control.core import se2
-from formation_control.core.formation_frame import TRACK_MARGIN, TrailFrame
+from formation_control.core.formation_frame import TRACK_MARGIN, TrailFrame, shifted_frame
 from formation_control.core.formation_model import unicycle_increment
 from formation_control.core.leader_strategy import LeaderParams, leader_step, passing_monitor
 from formation_control.core.recovery import RecoveryParams, StuckMonitor
-from formation_control.core.safety import GuardParams, disc_outline, guard_command, passing_distance
+from formation_control.core.safety import (GuardParams, carry_points, carry_state, disc_outline, guard_command,
+                                           integrate_commands, passing_distance)
 from formation_control.core.spring_damper import (Formation, SpringDamperParams, admissible_shape_error,
                                                   follower_step, moving_points,
                                                   robot_velocity, saturate_command,
@@ -66,7 +68,8 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
                        guard: GuardParams = GuardParams(rear_visible=True),  # ideal full-circle scans
                        sensor_range: float = 4.0, moving_lag: int = 4, frame_chord: float = 1.0,
                        teammates_in_guard: bool = True, teammate_margin: float = 0.0,
-                       recovery: RecoveryParams = RecoveryParams()) -> SimulationResult:
+                       recovery: RecoveryParams = RecoveryParams(),
+                       state_delay: float = 0.0, carry: bool = True) -> SimulationResult:
     """Simulate the closed loop for ``duration`` [s]; path None keeps the leader still.
 
     Moving obstacle points are found by differencing each robot's scan with
@@ -77,6 +80,14 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
     ``teammate_margin`` [m] (the nodes widen it by 2 sigma of the teammate's relative position,
     safety.teammate_sigma). Each follower has the follower node's stuck monitor (core.recovery), the leader
     the leader node's passing monitor (leader_strategy.pass_force).
+
+    state_delay [s]: the controllers steer on the poses and velocities of that long ago, as the nodes
+    steer on a formation state that is 0.25-0.75 s old on arrival (the formation frame follows that
+    state's leader). With carry (the nodes' way) each controller carries it to now: its own pose by
+    the commands it issued since (safety.integrate_commands), the others by their velocities
+    (safety.carry_state), the frame with the leader (formation_frame.shifted_frame); without, it
+    steers on the old poses and sees its scan from its old pose. The guards always see the true
+    present, as the nodes' guards do.
     """
     poses = np.array(initial_poses, dtype=float)
     n = poses.shape[0]
@@ -95,15 +106,19 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
     stuck = [StuckMonitor(recovery) for _ in range(n)]
     passer = passing_monitor(leader_params)  # when the leader sidesteps teammates (pass_force)
     need = passing_distance(guard, np.full(n - 1, guard.robot_radius + teammate_margin))
+    states: deque = deque(maxlen=int(round(state_delay / dt)) + 1)  # what the controllers see: states[0]
+    issued: list[list] = [[] for _ in range(n)]  # (t, v, omega) each robot's commands, as the nodes keep them
     for k in range(steps):
         t = k * dt
         pts = obstacles(t) if obstacles is not None else np.zeros((0, 2))
-        previous_frame, frame = frame, trail.update(poses[0])
+        states.append((poses.copy(), np.stack([robot_velocity(poses[i], cmds[i]) for i in range(n)])))
+        seen, velocities = states[0]
+        age = (len(states) - 1) * dt
+        previous_frame, frame = frame, trail.update(seen[0])
         frame_omega = float(se2.wrap_angle(frame[2] - previous_frame[2])) / dt
-        rel = se2.relative(frame, poses)[:, :2]
+        rel = se2.relative(frame, seen)[:, :2]
         column = trail.track_column(spacing, n)  # the column lies along the leader's track
         err = admissible_shape_error(rel, formation, column)
-        velocities = np.stack([robot_velocity(poses[i], cmds[i]) for i in range(n)])
         new = np.zeros((n, 2))
         scans = [local_points(poses[i], pts, sensor_range) for i in range(n)]
         lag = min(len(history), moving_lag)
@@ -115,6 +130,16 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
             moving = [None] * n
         history.append((poses.copy(), scans))
 
+        def view(i: int) -> tuple[np.ndarray, np.ndarray, tuple, np.ndarray]:
+            """Robot i's controller input: (poses, frame, track, scan in the frame of its own pose there)."""
+            if age == 0.0:
+                return poses, frame, trail.track(), scans[i]
+            if not carry:
+                return seen, frame, trail.track(), carry_points(scans[i], poses[i], seen[i])
+            now = carry_state(seen, velocities, i, integrate_commands(seen[i], issued[i], t - age, t), age)
+            moved, track = shifted_frame(frame, trail.track(), now[0, :2] - seen[0, :2])
+            return now, moved, track, carry_points(scans[i], poses[i], now[i])
+
         def guard_points(i: int) -> np.ndarray:
             if not teammates_in_guard or n < 2:
                 return scans[i]
@@ -123,9 +148,10 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
         del history[:-moving_lag]
         if path is not None and not reached:
             passing = teammates_in_guard and passer.update(t, cmds[0, 0])
-            v, w, reached, c, virtual[0] = leader_step(path, poses[0], err, scans[0], cmds[0], virtual[0], dt,
+            mine, _, _, scan = view(0)
+            v, w, reached, c, virtual[0] = leader_step(path, mine[0], err, scan, cmds[0], virtual[0], dt,
                                                        leader_params, params, moving[0],
-                                                       poses[1:, :2] if passing else None, need)
+                                                       mine[1:, :2] if passing else None, need)
         else:
             v, w, c = saturate_command(0.0, 0.0, cmds[0], dt, params)
         clamped += c
@@ -133,16 +159,19 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
         stops += int(state == 2)
         new[0] = v, w
         for i in range(1, n):
-            scan = scans[i]
-            v, w, c, virtual[i], blends[i] = follower_step(i, poses, velocities, frame_omega, formation,
+            mine, mine_frame, track, scan = view(i)
+            v, w, c, virtual[i], blends[i] = follower_step(i, mine, velocities, frame_omega, formation,
                                                            column, scan, cmds[i], virtual[i], blends[i],
-                                                           dt, params, moving[i], frame, trail.track(),
+                                                           dt, params, moving[i], mine_frame, track,
                                                            recovering=stuck[i].update(t, cmds[i, 0]))
             clamped += c
             v, w, state, _ = guard_command(v, w, guard_points(i), guard)
             stops += int(state == 2)
             new[i] = v, w
         cmds = new
+        for i in range(n):
+            issued[i].append((t, float(cmds[i, 0]), float(cmds[i, 1])))
+            del issued[i][:-len(states) - 1]
         poses = se2.compose(poses, unicycle_increment(cmds[:, 0], cmds[:, 1], dt))
         out_t.append(t + dt)
         out_p.append(poses.copy())
