@@ -40,11 +40,14 @@ class GridSpec:
         inside = (col >= 0) & (col < self.width) & (row >= 0) & (row < self.height)
         return row, col, inside
 
+    def axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return the cell centres' coordinates along the columns (width,) and the rows (height,) [m]."""
+        return (self.origin_x + (np.arange(self.width) + 0.5) * self.resolution,
+                self.origin_y + (np.arange(self.height) + 0.5) * self.resolution)
+
     def centres(self) -> np.ndarray:
         """Return cell centres (height, width, 2) [m]."""
-        xs = self.origin_x + (np.arange(self.width) + 0.5) * self.resolution
-        ys = self.origin_y + (np.arange(self.height) + 0.5) * self.resolution
-        gx, gy = np.meshgrid(xs, ys)
+        gx, gy = np.meshgrid(*self.axes())
         return np.stack([gx, gy], axis=-1)
 
     def centre_of(self, row: np.ndarray, col: np.ndarray) -> np.ndarray:

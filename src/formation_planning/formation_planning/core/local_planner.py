@@ -300,6 +300,7 @@ def teammate_cost(grid: GridSpec, mates_xy: np.ndarray, radius: float, weight: f
     if weight <= 0.0 or radius <= 0.0:
         return out
     res = grid.resolution
+    xs, ys = grid.axes()
     for mx, my in mates_xy:
         c0 = max(0, int(np.floor((mx - radius - grid.origin_x) / res)))
         c1 = min(grid.width, int(np.ceil((mx + radius - grid.origin_x) / res)) + 1)
@@ -307,8 +308,8 @@ def teammate_cost(grid: GridSpec, mates_xy: np.ndarray, radius: float, weight: f
         r1 = min(grid.height, int(np.ceil((my + radius - grid.origin_y) / res)) + 1)
         if c0 >= c1 or r0 >= r1:
             continue  # the teammate's cone lies outside the grid
-        dx = grid.origin_x + (np.arange(c0, c1) + 0.5) * res - mx
-        dy = grid.origin_y + (np.arange(r0, r1) + 0.5) * res - my
+        dx = xs[c0:c1] - mx
+        dy = ys[r0:r1] - my
         d = np.sqrt(dy[:, None] ** 2 + dx[None, :] ** 2)
         np.maximum(out[r0:r1, c0:c1], 1.0 + weight * np.clip(1.0 - d / radius, 0.0, 1.0), out=out[r0:r1, c0:c1])
     return out
@@ -317,8 +318,9 @@ def teammate_cost(grid: GridSpec, mates_xy: np.ndarray, radius: float, weight: f
 def nearest_distance(points: np.ndarray, centres: np.ndarray) -> np.ndarray:
     """Return the distance (N,) [m] of each point (N, 2) to its nearest centre (m >= 1, 2).
 
-    Vectorised over the points, a loop over the few centres (teammates): squared distances and one
-    square root, ~12x faster than an (N, m) hypot and min on the 40 000 cells of the local grid.
+    Vectorised over the points, a loop over the few centres: squared distances and one square root
+    (~12x faster than an (N, m) hypot and min, measured when it served the 40 000 cells of the local
+    grid; teammate_cost now works in windows, and this serves the waypoints).
     """
     x, y = points[:, 0], points[:, 1]
     d2 = np.full(x.shape, np.inf)
@@ -414,8 +416,7 @@ class LocalPlanner:
         self.rng = np.random.default_rng(self.p.seed)
         self.grid = GridSpec.around(0.0, 0.0, self.p.size, self.p.size, self.p.resolution)
         self._local_xy = self.grid.centres().reshape(-1, 2)
-        self._xs = self.grid.origin_x + (np.arange(self.grid.width) + 0.5) * self.grid.resolution  # column centres
-        self._ys = self.grid.origin_y + (np.arange(self.grid.height) + 0.5) * self.grid.resolution  # row centres
+        self._xs, self._ys = self.grid.axes()  # column and row centres [m]
         d = np.hypot(self._local_xy[:, 0], self._local_xy[:, 1]).reshape(self.grid.shape)
         self._own = d <= self.p.footprint_radius  # the leader's footprint in the local grid
         self.memory: np.ndarray | None = None  # world-anchored observed risk, NaN = never seen
