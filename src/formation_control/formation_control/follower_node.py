@@ -111,7 +111,7 @@ class FollowerNode(Node):
         self._velocities = None       # (m,2) finite-difference velocities [m/s]
         self._pose_hist: deque = deque(maxlen=POSE_HISTORY)  # (state stamp, own pose (3,))
         self._scans: deque = deque(maxlen=SCAN_HISTORY)  # (stamp, own pose or None, points (k,2))
-        self._guard_scan: tuple[float, np.ndarray] | None = None  # the newest scan with its teammate returns
+        self._guard_scan = np.zeros((0, 2))  # the points of _scans[-1] with its teammate returns (the guard's)
         self._sight_cache: dict[float, np.ndarray] = {}  # scan stamp -> its sight points in the map frame
         self._scan_rx = -np.inf
         self._path = None             # the leader's path ahead (k,2), map frame (/formation/path_ahead)
@@ -223,7 +223,7 @@ class FollowerNode(Node):
                              msg.range_min, msg.range_max)
         pts[:, 0] += self._laser_x
         stamp = stamp_seconds(msg.header.stamp)
-        self._guard_scan = (stamp, pts)
+        self._guard_scan = pts
         own = None
         if self._state is not None:
             index = self._state.robot_ids.index(self._robot_id)
@@ -296,9 +296,7 @@ class FollowerNode(Node):
         # the scan shows it, not where the late state (and the velocity it had then) puts its disc. Two
         # followers turning towards each other at the start of a lossy mission touched (two-host test,
         # session 19) while each guard saw the other's disc where it had been. As the leader's guard does.
-        raw_stamp, raw = self._guard_scan if self._guard_scan is not None else (None, None)
-        seen_now = (carry_points(carry_points(raw, pose_then, state.poses[index]), state.poses[index], own_now)
-                    if raw_stamp == stamp else points)
+        seen_now = carry_points(self._guard_scan, state.poses[index] if pose_then is None else pose_then, own_now)
         guard_points = np.concatenate([seen_now, disc_outline(mates, mate_radius)])
         # The column a narrow passage blends towards lies along the leader's track (formation_frame).
         column = self._trail.track_column(self._spacing, n)

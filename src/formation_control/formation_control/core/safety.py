@@ -275,8 +275,8 @@ def carry_state(poses: np.ndarray, velocities: np.ndarray, index: int, own_now: 
     The state is the estimate at a scan's stamp: 0.25 s old on arrival in a nominal run, 0.5-0.75 s
     with 30 % of the observations lost and 200 +- 200 ms late. Steering on it is feedback through a
     delay: in the core simulation a 0.5 s old state made the followers weave (95th percentile of
-    |heading| 1.78 rad against 0.28 rad fresh) and stretched the triangle to 2.25 m of shape error
-    in a 3 m corridor. Robot ``index`` is put at own_now (its pose carried by its own commands since
+    |heading| 1.76 rad against 0.28 rad fresh) and stretched the triangle to 2.03 m of shape error
+    in a 3 m corridor (scenarios.run_late_state; carried: 0.52 rad, 0.65 m). Robot ``index`` is put at own_now (its pose carried by its own commands since
     the stamp, integrate_commands); every other robot moves by its velocity (n,2, map) for ``age``
     [s] (at most MAX_CARRY_AGE), heading kept. The guard sees its teammates the same way.
     """

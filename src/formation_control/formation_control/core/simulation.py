@@ -129,16 +129,17 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
         else:
             moving = [None] * n
         history.append((poses.copy(), scans))
+        track = trail.track()  # the leader's track in the frame (every controller's, this step)
 
         def view(i: int) -> tuple[np.ndarray, np.ndarray, tuple, np.ndarray]:
             """Robot i's controller input: (poses, frame, track, scan in the frame of its own pose there)."""
             if age == 0.0:
-                return poses, frame, trail.track(), scans[i]
+                return poses, frame, track, scans[i]
             if not carry:
-                return seen, frame, trail.track(), carry_points(scans[i], poses[i], seen[i])
+                return seen, frame, track, carry_points(scans[i], poses[i], seen[i])
             now = carry_state(seen, velocities, i, integrate_commands(seen[i], issued[i], t - age, t), age)
-            moved, track = shifted_frame(frame, trail.track(), now[0, :2] - seen[0, :2])
-            return now, moved, track, carry_points(scans[i], poses[i], now[i])
+            moved, moved_track = shifted_frame(frame, track, now[0, :2] - seen[0, :2])
+            return now, moved, moved_track, carry_points(scans[i], poses[i], now[i])
 
         def guard_points(i: int) -> np.ndarray:
             if not teammates_in_guard or n < 2:
@@ -159,10 +160,10 @@ def simulate_formation(formation: Formation, initial_poses: np.ndarray, path: np
         stops += int(state == 2)
         new[0] = v, w
         for i in range(1, n):
-            mine, mine_frame, track, scan = view(i)
+            mine, mine_frame, mine_track, scan = view(i)
             v, w, c, virtual[i], blends[i] = follower_step(i, mine, velocities, frame_omega, formation,
                                                            column, scan, cmds[i], virtual[i], blends[i],
-                                                           dt, params, moving[i], mine_frame, track,
+                                                           dt, params, moving[i], mine_frame, mine_track,
                                                            recovering=stuck[i].update(t, cmds[i, 0]))
             clamped += c
             v, w, state, _ = guard_command(v, w, guard_points(i), guard)
