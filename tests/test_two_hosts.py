@@ -12,11 +12,11 @@ Compromise: the sim runs on the leader host, so the followers' scans cross the l
 the laser is on the follower itself and only observations, commands and the formation state would
 cross). The reported bytes per second are therefore an upper bound of what a real formation needs.
 
-The test asserts what does not depend on the mission reaching its goal (that is being fixed
-elsewhere): traffic really crosses the veth, the followers receive /formation/state at >= 3 Hz of
-sim time, md_ekf gets every follower's observations, and the formation moves (leader and followers).
-With ``FULL_MISSION=1`` in the environment it instead runs the mission to its end and asserts
-goal reached with zero collisions (summary.json).
+The test runs the mission to its end and asserts: traffic really crosses the veth, the followers
+receive /formation/state at >= 3 Hz of sim time, md_ekf gets every follower's observations, the
+followers move, and the goal is reached with zero collisions (summary.json). With
+``TWO_HOSTS_SHORT=1`` in the environment it stops after 70 s of wall time instead and asserts the
+link and progress only (leader travel), as it did before session 20.
 """
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ import yaml
 import netns_hosts as nh
 from conftest import ROOT, stop_process_group, wait_for
 
-FULL_MISSION = os.environ.get('FULL_MISSION', '0') == '1'
+FULL_MISSION = os.environ.get('TWO_HOSTS_SHORT', '0') != '1'
 SCENARIO, ROBOTS = 'door_opens', 3
 WORLD = 'office_door_opens'
 LINK_RATE = '2mbit'              # tbf on both veth ends

@@ -5,8 +5,9 @@
     make soak [SOAK_MINUTES=30 ROBOTS=5]            # inside env.sh; not part of `make test`
 
 Runs `ros2 launch formation_sim mission.launch.yaml scenario:=loop_250m laps:=true lockstep:=true
-stop_on_collision:=false timeout:=<minutes*60>` (the mission monitor's lap mode: the leader drives
-the scenario's lap_goals, the loop's four corners, round and round until the sim time-out), and
+stop_on_collision:=false timeout:=<minutes*60> unmapped_boxes:=false` (the mission monitor's lap mode:
+the leader drives the scenario's lap_goals, the loop's four corners, round and round until the sim
+time-out; without the unmapped box, which closes the lap route, unless --keep-unmapped-boxes), and
 every ~10 s of wall time reads VmRSS from /proc/<pid>/status of each node process of the launch
 (the launcher's children, by PID, named by their `__ns`/`__node` remaps). At the end it reports per
 node the RSS after the warm-up (median of the first 3 samples at sim time >= warm-up), at the end
@@ -193,6 +194,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--wall-timeout', type=float, default=0.0,
                     help='mission wall-time limit [s]; 0 = 4 x the sim duration + 300 s')
     ap.add_argument('--no-record', action='store_true', help='without the MCAP recorder')
+    ap.add_argument('--keep-unmapped-boxes', action='store_true',
+                    help="keep the world's boxes that are not in the prior map (loop_250m: the box at (40, 45) "
+                         'leaves 1 m each side of the corridor, the formation stands there and no lap closes)')
     ap.add_argument('--seed', type=int, default=0)
     a = ap.parse_args(argv)
     duration = 60.0 * a.minutes
@@ -206,7 +210,8 @@ def main(argv: list[str] | None = None) -> int:
     cmd = ['ros2', 'launch', 'formation_sim', 'mission.launch.yaml', f'scenario:={a.scenario}',
            f'robots:={a.robots}', 'lockstep:=true', 'laps:=true', 'stop_on_collision:=false',
            f'timeout:={duration}', f'wall_timeout:={wall_timeout}', f'results_dir:={a.results_dir}',
-           f'record:={"false" if a.no_record else "true"}', f'seed:={a.seed}', 'real_time_factor:=1.0']
+           f'record:={"false" if a.no_record else "true"}', f'seed:={a.seed}', 'real_time_factor:=1.0',
+           f'unmapped_boxes:={"true" if a.keep_unmapped_boxes else "false"}']
     print(f'[soak] {a.minutes:g} sim min, {a.robots} robots, ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID")}, '
           f'log {log_path}\n[soak] ' + ' '.join(cmd), flush=True)
     log = open(log_path, 'w')
@@ -271,6 +276,7 @@ def main(argv: list[str] | None = None) -> int:
     result = {
         'scenario': a.scenario, 'robots': a.robots, 'requested_sim_minutes': a.minutes,
         'warmup_sim_minutes': a.warmup_minutes, 'sample_period_wall_s': a.period,
+        'unmapped_boxes': a.keep_unmapped_boxes,
         'mission_time_s': summary.get('mission_time_s'), 'wall_time_s': summary.get('wall_time_s'),
         'outcome': summary.get('outcome'), 'collisions': summary.get('collisions'),
         'laps_completed': laps.get('laps_completed'), 'legs_completed': laps.get('legs_completed'),

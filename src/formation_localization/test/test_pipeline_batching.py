@@ -130,6 +130,31 @@ def test_batch_waits_for_every_laser_of_a_robot_and_uses_both():
     assert pipe.batch_counts == {'complete': 3, 'incomplete': 1, 'odometry_behind': 3}
 
 
+def test_a_waiting_batch_goes_first_incomplete_when_a_newer_one_is_ready():
+    """A follower's message of one scan is lost (being resent): when the next scan's batch is
+    complete, the waiting one is processed first with what it has (a state for that scan too),
+    not dropped; the resent message then comes too late and is rejected as old."""
+    pipe = _pipeline()
+    leader, follower = _obs(ROOM[:3]), _obs(ROOM[1:])
+    for t in (1.0, 1.25):
+        for r in ROBOTS:
+            assert pipe.add_odometry(r, t, np.zeros(3)) == ''
+    assert pipe.add_observations('robot0', 1.0, leader, now=1.0, sensor='scan') == ''
+    assert pipe.add_observations('robot1', 1.0, follower, now=1.0, sensor='scan') == ''
+    assert pipe.ready_batches(now=1.0) == [1.0] and pipe.process(1.0).observations == 6
+    assert pipe.add_observations('robot0', 1.25, leader, now=1.25, sensor='scan') == ''   # robot1's lost
+    assert pipe.add_observations('robot0', 1.5, leader, now=1.5, sensor='scan') == ''
+    assert pipe.ready_batches(now=1.5) == []                                              # both wait for robot1
+    assert pipe.add_observations('robot1', 1.5, follower, now=1.51, sensor='scan') == ''
+    assert pipe.ready_batches(now=1.51) == [1.25, 1.5]
+    first, second = pipe.process(1.25), pipe.process(1.5)
+    assert first.missing_robots == ['robot1'] and first.observations == 3
+    assert second.missing_robots == [] and second.observations == 6
+    assert pipe.batch_counts['complete'] == 2 and pipe.batch_counts['incomplete'] == 1
+    assert pipe.rejected['stamp_old'] == 0
+    assert pipe.add_observations('robot1', 1.25, follower, now=1.6, sensor='scan') == 'stamp_old'
+
+
 def test_robot_status_names_never_seen_and_stale_robots():
     pipe = _pipeline(stale_after=1.0)
     assert pipe.robot_status(now=0.5) == {'robot0': 'never', 'robot1': 'never'}

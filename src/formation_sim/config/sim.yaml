@@ -6,6 +6,8 @@ sim:
     world: office_door         # worlds/<name>.yaml or a path
     robots: 3                  # robot0 (leader) .. robot{N-1}; spawn: line/triangle/square/pentagon
     spacing: 0.0               # spawn spacing [m]; 0 = the world's spawn.spacing (shrunk if it collides)
+    unmapped_boxes: true       # false: leave out the world's boxes that are not in the prior map (the soak's
+                               # laps: loop_250m's box leaves 1 m each side of the corridor, no lap closes)
     real_time_factor: 1.0      # sim seconds per wall second
     step: 0.05                 # simulation step [s]
     seed: 0

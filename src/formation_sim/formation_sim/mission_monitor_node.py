@@ -140,6 +140,8 @@ class MissionMonitor(Node):
         super().__init__('mission_monitor')
         self._declare('scenario', 'door_opens', 'Scenario name; results go to <results_dir>/<scenario>/')
         self._declare('world', 'office_door_opens', 'World name or path (for the goal and clearance)')
+        self._declare('unmapped_boxes', True, "false: the sim left out the world's boxes not in the prior map "
+                      '(sim parameter of the same name): so does the clearance')
         self._declare('robots', 3, 'Number of robots robot0..robotN-1')
         self._declare('spacing', 1.5, 'Formation spacing [m] (for the shape error)')
         self._declare('results_dir', 'results', 'Directory for results/<scenario>/')
@@ -165,6 +167,8 @@ class MissionMonitor(Node):
             raise ValueError(f'parameter robots: must be 1..5, got {robots}')
         self.robot_ids = [f'robot{i}' for i in range(robots)]
         self.world = load_world(resolve_world_path(str(p('world').value)))
+        if not p('unmapped_boxes').value:
+            self.world = self.world.without_unmapped_boxes()
         try:
             goal = p('goal').value
         except ParameterUninitializedException:  # not in the scenario file: the world's goal
@@ -596,7 +600,8 @@ class MissionMonitor(Node):
         stage = {k: {'median': float(np.median(v)), 'p99': float(np.percentile(v, 99)), 'samples': len(v)}
                  for k, v in self.stage_ms.items() if v}
         return {
-            'scenario': self.scenario, 'world': self.world.name, 'robots': len(self.robot_ids),
+            'scenario': self.scenario, 'world': self.world.name,
+            'unmapped_boxes': bool(self.get_parameter('unmapped_boxes').value), 'robots': len(self.robot_ids),
             'goal_reached': self.outcome == 'goal_reached', 'outcome': self.outcome,
             'collisions': self.collisions, 'collision_events': self.collision_events,
             'min_clearance_m': float(min(clear)) if clear else None, 'min_clearance_at': closest,

@@ -88,6 +88,8 @@ class SimNode(Node):
         world_name = p('world', 'office_door', 'world name (worlds/<name>.yaml) or path to a world YAML file')
         count = p('robots', 3, 'number of robots robot0 (leader) .. robotN-1, 1..5')
         spacing = p('spacing', 0.0, 'spawn spacing [m]; 0 = the world file spawn.spacing')
+        unmapped_boxes = p('unmapped_boxes', True, "false: leave out the world's boxes that are not in the prior "
+                           "map (soak laps: loop_250m's box closes the lap route)")
         self._rtf = p('real_time_factor', 1.0, 'sim seconds per wall second (> 0)')
         self._step = p('step', 0.05, 'simulation step [s] (sim time)')
         seed = p('seed', 0, 'seed of all simulated noise')
@@ -132,6 +134,7 @@ class SimNode(Node):
         try:
             models: dict[str, LaserModel] = {name: laser_from_config(name, cfg) for name, cfg in lasers.items()}
             world = load_world(resolve_world_path(world_name))
+            world = world if unmapped_boxes else world.without_unmapped_boxes()
             self.sim = Simulator(world, count, seed, spacing or None, limits, noise, models['sick'], models['hokuyo'],
                                  systematic)
         except (WorldError, ValueError) as exc:

@@ -25,6 +25,7 @@ launch:
 - arg: {name: wall_timeout, default: '0.0', description: 'mission wall-time limit [s]; 0 = none'}
 - arg: {name: stop_on_collision, default: 'true', description: 'end the mission at the first collision (false: keep running, e.g. under the fuzzer; the collisions still count)'}
 - arg: {name: offboard_nice, default: '0', description: "nice value of the processes that would not run on the leader's computer (sim, followers' observers and controllers, recorder, live view, monitor); 0 = none (README 'Leader compute')"}
+- arg: {name: unmapped_boxes, default: 'true', description: "false: the sim and the monitor leave out the world's boxes that are not in the prior map (soak laps: loop_250m's box leaves 1 m each side of the corridor, no lap could close)"}
 - arg: {name: laps, default: 'false', description: "lap mode (soak runs, tooling/soak.py): the monitor drives the scenario's lap_goals round and round (leg by leg global paths) until the timeout"}
 # scenario -> world (a scenario not listed here is a world name itself)
 - let:
@@ -46,6 +47,7 @@ launch:
     - {name: respawn, value: $(var respawn)}
     - {name: respawn_delay, value: $(var respawn_delay)}
     - {name: offboard_nice, value: $(var offboard_nice)}
+    - {name: unmapped_boxes, value: $(var unmapped_boxes)}
     - {name: spacing, value: '1.65'}   # = mission_config.CONTROL_SPACING (the sim shrinks it where it does not fit)
 - node:
     pkg: formation_localization
@@ -199,4 +201,5 @@ launch:
     - {name: wall_timeout, value: $(var wall_timeout)}
     - {name: stop_on_collision, value: $(var stop_on_collision)}
     - {name: laps, value: $(var laps)}
+    - {name: unmapped_boxes, value: $(var unmapped_boxes)}
     - {name: use_sim_time, value: true}

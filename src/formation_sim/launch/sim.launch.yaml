@@ -14,6 +14,7 @@ launch:
 - arg: {name: observations_topic, default: observations, description: "where the observers publish (relative to /robotK); a test relay republishes to observations"}
 - arg: {name: offboard_nice, default: '0', description: "nice value of the processes that stand in for other computers (the sim, the followers' observers); 0 = none (README 'Leader compute')"}
 - arg: {name: spacing, default: '0.0', description: "spawn spacing [m]; 0 = the world's spawn.spacing"}
+- arg: {name: unmapped_boxes, default: 'true', description: "false: leave out the world's boxes that are not in the prior map (soak laps)"}
 - node:
     pkg: formation_sim
     exec: sim
@@ -30,6 +31,7 @@ launch:
     - {name: lockstep_barrier, value: $(var lockstep_barrier)}
     - {name: lockstep_control_period, value: $(var lockstep_control_period)}
     - {name: spacing, value: $(var spacing)}
+    - {name: unmapped_boxes, value: $(var unmapped_boxes)}
     - {name: use_sim_time, value: true}
 - node:
     pkg: formation_sim

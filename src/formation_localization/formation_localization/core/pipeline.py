@@ -11,6 +11,7 @@ nothing.
 from __future__ import annotations
 
 import bisect
+import math
 import time
 from collections import Counter, deque
 from dataclasses import dataclass, field
@@ -317,12 +318,21 @@ class LeaderPipeline:
         return {sn for sn, last in self._heard[i].items() if stamp - last <= self.config.stale_after}
 
     def ready_batches(self, now: float | None = None) -> list[float]:
-        """Return batch stamps that are complete or past their deadline, oldest first."""
+        """Return batch stamps that are complete or past their deadline, oldest first, and every
+        older batch with them.
+
+        An older batch still waiting (a follower's message lost and being resent) could no longer
+        be used once a newer one is processed, so it goes first, incomplete: its scan cycle gets a
+        state from the observations that did arrive instead of none (the two-host link: ~20 % of
+        the cycles had no state while the older batch waited out its deadline).
+        """
         t = time.monotonic() if now is None else now
         m = len(self.config.robot_ids)
-        return sorted(k for k, b in self._batches.items()
-                      if all(self.expected_sensors(i, k) <= set(b['obs'].get(i, {})) for i in range(m))
-                      or t - b['first'] >= self.config.gather_deadline)
+        ready = [k for k, b in self._batches.items()
+                 if all(self.expected_sensors(i, k) <= set(b['obs'].get(i, {})) for i in range(m))
+                 or t - b['first'] >= self.config.gather_deadline]
+        newest = max(ready, default=-math.inf)
+        return sorted(k for k in self._batches if k <= newest)
 
     def _odom_entry_at(self, i: int, stamp: float) -> tuple[float, np.ndarray] | None:
         """Return robot i's newest odometry (stamp, pose) stamped at or before ``stamp`` (the oldest if none is;

@@ -33,7 +33,7 @@ Any problem raises WorldError with one line naming the file and the field.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -181,6 +181,14 @@ class World:
             return np.zeros((0, 2)), np.zeros(0)
         return (np.array([p.position(t) for p in self.people]),
                 np.array([p.radius for p in self.people]))
+
+    def without_unmapped_boxes(self) -> 'World':
+        """Return a copy without the boxes the prior map does not hold (``in_map: false``).
+
+        The soak's laps (tooling/soak.py): loop_250m's unmapped box leaves 1 m each side of the
+        3 m north corridor, which a 0.8 m robot disc cannot pass, so no lap could close.
+        """
+        return replace(self, boxes=[b for b in self.boxes if b.in_map])
 
     def segment_count(self) -> int:
         """Return the total number of wall, door and box segments."""
