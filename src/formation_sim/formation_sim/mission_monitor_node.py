@@ -183,7 +183,9 @@ class MissionMonitor(Node):
         self.truth: dict[str, collections.deque] = {r: collections.deque(maxlen=TRUTH_BUFFER) for r in self.robot_ids}
         self.pending: collections.deque = collections.deque(maxlen=PENDING_STATES)
         self.samples = evaluation.ScoredSamples()
-        self.trajectories: dict[str, list[list[float]]] = {r: [] for r in self.robot_ids}
+        # x0, y0, x1, y1, ... [m] unboxed (16 B a point; lists of [x, y] took ~130 B: a 30-minute soak
+        # keeps ~38 000 points, +4.4 % of the monitor's memory in session 20's soak)
+        self.trajectories: dict[str, array.array] = {r: array.array('d') for r in self.robot_ids}
         self.collisions = 0
         self.collision_events: list[dict] = []  # what each collision was with (contact_gaps at the time)
         self.replans = 0
@@ -209,8 +211,7 @@ class MissionMonitor(Node):
         self.observations_to_state_ms = array.array('d')  # md_ekf: gather, MD-EKF, fusion, DDS
         self.scan_to_state_ms = array.array('d')  # extraction, gather, MD-EKF, fusion, DDS
         self.state_to_map_ms = array.array('d')  # local planner (waits for the fused features), DDS
-        self.diag_cycle_ms: list[float] = []
-        self.stage_ms: dict[str, list[float]] = collections.defaultdict(list)
+        self.stage_ms: dict[str, array.array] = collections.defaultdict(lambda: array.array('d'))
         self.local_cycle = {'median': None, 'p99': None}
         self.local_stages: dict[str, dict[str, float]] = {}  # local planner stages, its latest window [ms]
         self.md_batches: dict[str, int] = {}  # md_ekf's batches_<kind> cycle counts (its last diagnostics)
@@ -274,8 +275,8 @@ class MissionMonitor(Node):
         pose = np.array([msg.pose.pose.position.x, msg.pose.pose.position.y, _yaw(msg.pose.pose.orientation)])
         self.truth[robot].append((_stamp_s(msg.header.stamp), pose))
         traj = self.trajectories[robot]
-        if not traj or math.hypot(pose[0] - traj[-1][0], pose[1] - traj[-1][1]) > 0.05:
-            traj.append([float(pose[0]), float(pose[1])])
+        if not traj or math.hypot(pose[0] - traj[-2], pose[1] - traj[-1]) > 0.05:
+            traj.extend((float(pose[0]), float(pose[1])))
 
     def latest_truth(self, robot: str) -> np.ndarray | None:
         """Return the newest true pose of a robot, or None."""
@@ -511,8 +512,6 @@ class MissionMonitor(Node):
                 extra = ''.join(f'; {k} {str(values[k])[:20]}' for k in END_STATE_VALUES if k in values)
                 self.last_diagnostics[name] = str(status.message)[:200] + extra
             try:
-                if 'leader_cycle_ms' in values:
-                    self.diag_cycle_ms.append(float(values['leader_cycle_ms']))
                 if status.name.startswith('md_ekf'):
                     for key, value in values.items():
                         if key.startswith('time_') and key.endswith('_ms'):

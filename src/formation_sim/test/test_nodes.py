@@ -378,7 +378,7 @@ def test_mission_monitor_skips_malformed_diagnostics():
     import types
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from formation_sim.mission_monitor_node import MissionMonitor
-    monitor = types.SimpleNamespace(diag_cycle_ms=[], stage_ms=collections.defaultdict(list),
+    monitor = types.SimpleNamespace(stage_ms=collections.defaultdict(list),
                                     local_cycle={'median': None, 'p99': None}, diag_dropped=0, sim_timing={},
                                     last_diagnostics={}, local_stages={})
 
@@ -473,3 +473,22 @@ def test_mission_monitor_drops_statuses_no_planner_could_publish():
     MissionMonitor.on_local_status(monitor, status(waypoint=2**31 - 1, count=2**31))   # a fuzzed leap ahead
     assert monitor.current_waypoint == 10 and monitor.max_waypoint_jump == 0
     assert monitor.statuses_rejected['/planning/local_status'] == 1
+
+
+def test_mission_monitor_keeps_trajectories_unboxed_every_5_cm():
+    """A soak keeps ~38 000 trajectory points: 16 bytes each (x, y float64), a point per 5 cm driven."""
+    import array
+    import collections
+    import types
+    from nav_msgs.msg import Odometry
+    from formation_sim.mission_monitor_node import MissionMonitor
+    monitor = types.SimpleNamespace(truth={'robot0': collections.deque(maxlen=10)},
+                                    trajectories={'robot0': array.array('d')})
+    for x in (0.0, 0.01, 0.04, 0.10, 0.12, 0.30):
+        msg = Odometry()
+        msg.pose.pose.position.x = x
+        msg.pose.pose.orientation.w = 1.0
+        MissionMonitor.on_ground_truth(monitor, 'robot0', msg)
+    traj = monitor.trajectories['robot0']
+    assert list(traj) == [0.0, 0.0, 0.10, 0.0, 0.30, 0.0]
+    assert traj.itemsize * len(traj) == 16 * 3 and len(monitor.truth['robot0']) == 6
