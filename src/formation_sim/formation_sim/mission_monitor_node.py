@@ -167,7 +167,10 @@ class MissionMonitor(Node):
             raise ValueError(f'parameter robots: must be 1..5, got {robots}')
         self.robot_ids = [f'robot{i}' for i in range(robots)]
         self.world = load_world(resolve_world_path(str(p('world').value)))
-        if not p('unmapped_boxes').value:
+        self.unmapped_boxes = p('unmapped_boxes').value
+        if not isinstance(self.unmapped_boxes, bool):  # dynamic typing: a string would read as true
+            raise ValueError(f'parameter unmapped_boxes: must be true or false, got {self.unmapped_boxes!r}')
+        if not self.unmapped_boxes:
             self.world = self.world.without_unmapped_boxes()
         try:
             goal = p('goal').value
@@ -600,7 +603,7 @@ class MissionMonitor(Node):
                  for k, v in self.stage_ms.items() if v}
         return {
             'scenario': self.scenario, 'world': self.world.name,
-            'unmapped_boxes': bool(self.get_parameter('unmapped_boxes').value), 'robots': len(self.robot_ids),
+            'unmapped_boxes': self.unmapped_boxes, 'robots': len(self.robot_ids),
             'goal_reached': self.outcome == 'goal_reached', 'outcome': self.outcome,
             'collisions': self.collisions, 'collision_events': self.collision_events,
             'min_clearance_m': float(min(clear)) if clear else None, 'min_clearance_at': closest,
