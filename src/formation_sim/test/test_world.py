@@ -4,6 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from formation_sim.core.evaluation import points_to_segments_distance
 from formation_sim.core.world import WorldError, load_world, parse_world, resolve_world_path
 
 from conftest import SHIPPED, WORLDS
@@ -56,14 +57,6 @@ def test_closed_door_and_boxes_block_only_when_active():
     assert len(office.static_segments(0.0, {'door': True})) == len(office.walls)
 
 
-def _clearance(points: np.ndarray, segments: np.ndarray) -> float:
-    """Least distance [m] from the points (p, 2) to the segments (s, 4)."""
-    a, b = segments[None, :, :2], segments[None, :, 2:]
-    d = b - a
-    t = np.clip(np.sum((points[:, None] - a) * d, axis=2) / np.maximum(np.sum(d * d, axis=2), 1e-12), 0.0, 1.0)
-    return float(np.min(np.linalg.norm(points[:, None] - (a + t[..., None] * d), axis=2)))
-
-
 def test_without_unmapped_boxes_opens_the_soak_lap_route():
     """The soak drives loop_250m's lap legs (corridor centre lines); the unmapped box sits on one."""
     import yaml
@@ -77,8 +70,8 @@ def test_without_unmapped_boxes_opens_the_soak_lap_route():
     assert [b.name for b in world.boxes] == ['box'] and lapped.boxes == []
     assert lapped.people == world.people and np.array_equal(lapped.walls, world.walls)
     # the box (1 m square on the centre line) leaves the 0.8 m robot disc 0.1 m each side: no lap
-    assert _clearance(route, world.static_segments(np.inf)) < 0.5 + 1e-9
-    assert _clearance(route, lapped.static_segments(np.inf)) >= 1.5 - 1e-6
+    assert points_to_segments_distance(route, world.static_segments(np.inf)).min() < 0.5 + 1e-9
+    assert points_to_segments_distance(route, lapped.static_segments(np.inf)).min() >= 1.5 - 1e-6
     # an in-map box stays (the map holds it, the planners route round it)
     boxed = load_world(WORLDS / 'loop_250m_box.yaml')
     assert [b.name for b in boxed.without_unmapped_boxes().boxes] == ['box']
