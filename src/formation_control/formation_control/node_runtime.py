@@ -107,15 +107,38 @@ def start_malloc_trim(environ: dict | None = None) -> threading.Thread | None:
         period = float('nan')
     if not period >= 0.0:
         raise ConfigError(f'environment {MALLOC_TRIM_PERIOD_ENV}: expected seconds >= 0 (0 = off), got {value!r}')
-    if period == 0.0:
+    if period == 0.0 or _malloc_trim() is None:
         return None
-    try:
-        import ctypes
-        trim = ctypes.CDLL('libc.so.6').malloc_trim
-    except (OSError, AttributeError):
-        return None
+    return _every(period, release_freed_heap, 'malloc_trim')
 
-    return _every(period, lambda: trim(0), 'malloc_trim')
+
+_MALLOC_TRIM: list = []  # glibc's malloc_trim, looked up once ([None] where there is no glibc)
+
+
+def _malloc_trim():
+    if not _MALLOC_TRIM:
+        try:
+            import ctypes
+            _MALLOC_TRIM.append(ctypes.CDLL('libc.so.6').malloc_trim)
+        except (OSError, AttributeError):
+            _MALLOC_TRIM.append(None)
+    return _MALLOC_TRIM[0]
+
+
+def release_freed_heap() -> bool:
+    """malloc_trim(0) now: give the heap pages a rare, large computation just freed back to the OS.
+
+    The periodic trim (start_malloc_trim) returns them only up to MALLOC_TRIM_PERIOD_S later, so a
+    node that replans several times within one period holds each replan's peak: soak of session 20,
+    global planner +18.8 % at the end of a jam, ~21 MiB per replan; 60 global plans on loop_250m's
+    risk map in one process, RSS 95.2 MiB without, 78.4 MiB with a trim after each plan. The planners
+    call it after each replan (rare: seconds apart at the most). False where there is no glibc.
+    """
+    trim = _malloc_trim()
+    if trim is None:
+        return False
+    trim(0)
+    return True
 
 
 MEMORY_TRACE_DIR_ENV = 'FORMATION_TRACEMALLOC_DIR'  # soak diagnosis: where traced nodes write their reports

@@ -27,15 +27,20 @@ def test_memory_trace_only_for_the_nodes_named(tmp_path, monkeypatch):
     assert not thread.is_alive()
 
 
-def test_malloc_trim_gives_freed_heap_pages_back(monkeypatch):
-    """40 MiB freed below a live block stay resident (glibc trims only the heap top) until the thread trims."""
+def _heap_pinned_by_its_top(libc, mib: int = 40):
+    """Free ``mib`` MiB of resident heap blocks below a live one (glibc trims only the heap top on free);
+    return the live block."""
+    size = 100 * 1024  # below glibc's 128 KiB mmap threshold: heap blocks
+    blocks = [libc.malloc(size) for _ in range(mib * 10)]
+    for b in blocks:
+        libc.memset(b, 1, size)  # resident
+    for b in blocks[:-1]:
+        libc.free(b)  # the last block pins the heap top: nothing is trimmed on free
+    return blocks[-1]
+
+
+def _libc_and_rss():
     import ctypes
-    import time
-    from formation_control import node_runtime
-    assert node_runtime.start_malloc_trim({node_runtime.MALLOC_TRIM_PERIOD_ENV: '0'}) is None
-    for bad in ('soon', '-1', 'nan'):
-        with pytest.raises(node_runtime.ConfigError, match=node_runtime.MALLOC_TRIM_PERIOD_ENV):
-            node_runtime.start_malloc_trim({node_runtime.MALLOC_TRIM_PERIOD_ENV: bad})
     libc = ctypes.CDLL('libc.so.6')
     libc.malloc.restype = ctypes.c_void_p
     libc.free.argtypes = [ctypes.c_void_p]
@@ -45,12 +50,19 @@ def test_malloc_trim_gives_freed_heap_pages_back(monkeypatch):
         for line in open('/proc/self/status'):
             if line.startswith('RssAnon'):
                 return int(line.split()[1]) / 1024
-    size = 100 * 1024  # below glibc's 128 KiB mmap threshold: heap blocks
-    blocks = [libc.malloc(size) for _ in range(400)]
-    for b in blocks:
-        libc.memset(b, 1, size)  # resident
-    for b in blocks[:-1]:
-        libc.free(b)  # the last block pins the heap top: nothing is trimmed on free
+    return libc, rss_anon_mib
+
+
+def test_malloc_trim_gives_freed_heap_pages_back(monkeypatch):
+    """40 MiB freed below a live block stay resident (glibc trims only the heap top) until the thread trims."""
+    import time
+    from formation_control import node_runtime
+    assert node_runtime.start_malloc_trim({node_runtime.MALLOC_TRIM_PERIOD_ENV: '0'}) is None
+    for bad in ('soon', '-1', 'nan'):
+        with pytest.raises(node_runtime.ConfigError, match=node_runtime.MALLOC_TRIM_PERIOD_ENV):
+            node_runtime.start_malloc_trim({node_runtime.MALLOC_TRIM_PERIOD_ENV: bad})
+    libc, rss_anon_mib = _libc_and_rss()
+    pin = _heap_pinned_by_its_top(libc)
     before = rss_anon_mib()
     monkeypatch.setattr(node_runtime, 'MALLOC_TRIM_PERIOD_S', 0.05)
     thread = node_runtime.start_malloc_trim({})
@@ -59,7 +71,20 @@ def test_malloc_trim_gives_freed_heap_pages_back(monkeypatch):
         time.sleep(0.5)
         assert rss_anon_mib() < before - 20.0
     finally:
-        libc.free(blocks[-1])
+        libc.free(pin)
+
+
+def test_release_freed_heap_gives_pages_back_at_once():
+    """What the planners call after a replan: the same 40 MiB go back in the call, no thread, no wait."""
+    from formation_control import node_runtime
+    libc, rss_anon_mib = _libc_and_rss()
+    pin = _heap_pinned_by_its_top(libc)
+    try:
+        before = rss_anon_mib()
+        assert node_runtime.release_freed_heap() is True
+        assert rss_anon_mib() < before - 20.0
+    finally:
+        libc.free(pin)
 
 
 def _spin_failing(monkeypatch, shut_down_first: bool):

@@ -9,7 +9,7 @@ from formation_localization.core import scenario as sc
 from formation_localization.core.association import (JC_PROBABILITY, associate, candidate_covariance,
                                                      individual_compatibility, jcbb, joint_nis,
                                                      stack_observations)
-from formation_localization.core.features import LINE, FeatureSet
+from formation_localization.core.features import LINE, FeatureSet, StochasticMap
 
 P_R = np.diag(np.tile([0.08 ** 2, 0.08 ** 2, 0.02 ** 2], 3))
 
@@ -215,3 +215,21 @@ def test_bounded_search_returns_the_textbook_jcbb_answer_with_fewer_nodes():
     print(f'{checked} scenes: {nodes} nodes bounded, {reference_nodes} textbook')
     assert checked >= 25
     assert 3 * nodes <= reference_nodes
+
+
+def test_a_robot_far_from_the_map_origin_keeps_its_walls_despite_a_heading_error():
+    """The pre-gate compares in the robot's frame: 60 m from B's origin a 0.04 rad (2 sigma) heading error
+    moves a wall's rho in B by 60 m x 0.04 = 2.4 m, past any fixed gate (session 21: a follower of the
+    250 m loop lost every pairing this way and drifted 0.9 m off). Near the origin both gates pair it."""
+    seen = FeatureSet([LINE, LINE], [[0.75, np.pi / 2], [2.25, -np.pi / 2]],  # from (x0, 0.75, 0)
+                      np.tile(np.diag([0.01 ** 2, 0.005 ** 2]), (2, 1, 1)),
+                      [[-3.0, 0.75, 3.0, 0.75], [-3.0, -2.25, 3.0, -2.25]], [0, 1])
+    p_r = np.diag([0.05 ** 2, 0.05 ** 2, 0.02 ** 2])
+    for x0 in (0.0, 60.0):
+        walls = FeatureSet([LINE, LINE], [[1.5, np.pi / 2], [1.5, -np.pi / 2]],  # y = +-1.5 in B
+                           np.tile(np.diag([0.03 ** 2, 0.002 ** 2]), (2, 1, 1)),
+                           [[x0 - 8, 1.5, x0 + 8, 1.5], [x0 - 8, -1.5, x0 + 8, -1.5]], [0, 1])
+        stochastic_map = StochasticMap(walls, np.diag(np.tile([0.03 ** 2, 0.002 ** 2], 2)))
+        x_est = np.array([x0, 0.75, 0.04])
+        res = associate(x_est, p_r, stochastic_map, stack_observations([seen]))
+        np.testing.assert_array_equal(res.pairing, [0, 1], err_msg=f'robot at x = {x0} m')

@@ -21,6 +21,7 @@ from rclpy.parameter import Parameter
 from rcl_interfaces.msg import ParameterDescriptor
 from std_msgs.msg import Header
 
+from formation_control.node_runtime import release_freed_heap
 from formation_planning.core.global_planner import PlanResult, merge_observed, plan_on_map
 from formation_planning.core.grid import GridSpec
 from formation_planning.ros_common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, MAP_QOS, STATE_QOS, STATUS_QOS,
@@ -143,6 +144,7 @@ class GlobalPlannerNode(Node):
         result = plan_on_map(risk, grid, tuple(start), tuple(self.goal), self.footprint, self.mode, self.threshold,
                              counts=counts)
         self.stats['plan_ms'] = round(1e3 * (time.perf_counter() - t0), 1)
+        release_freed_heap()  # the search's ~21 MiB of arrays, now, not at the next periodic trim
         self.planned = True
         self.last = result
         self.stats['plans'] += 1

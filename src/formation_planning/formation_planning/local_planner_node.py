@@ -24,6 +24,7 @@ from std_msgs.msg import Header
 
 from formation_localization.conversions import observations_from_msg
 from formation_control.core.se2 import MAX_COORD
+from formation_control.node_runtime import release_freed_heap
 from formation_planning.core.local_planner import LocalParams, LocalPlanner
 from formation_planning.core.progress import ProgressWatch
 from formation_planning.core.rasterise import covariance_factor
@@ -314,6 +315,7 @@ class LocalPlannerNode(Node):
             self.observed_pub.publish(risk_map_msg(risk, np.zeros_like(risk), grid, self.planner.p.samples, header))
         self.replan_pub.publish(Header(frame_id='map', stamp=self.get_clock().now().to_msg()))
         self.stats['replan_requests'] += 1
+        release_freed_heap()  # the observed memory's message, built and freed just now
 
     def publish_status(self, state: int, reason: str, target: int) -> None:
         """Publish the local planner's status."""

@@ -167,9 +167,9 @@ class MissionMonitor(Node):
             raise ValueError(f'parameter robots: must be 1..5, got {robots}')
         self.robot_ids = [f'robot{i}' for i in range(robots)]
         self.world = load_world(resolve_world_path(str(p('world').value)))
-        self.unmapped_boxes = p('unmapped_boxes').value
-        if not isinstance(self.unmapped_boxes, bool):  # dynamic typing: a string would read as true
-            raise ValueError(f'parameter unmapped_boxes: must be true or false, got {self.unmapped_boxes!r}')
+        self.unmapped_boxes = self._switch('unmapped_boxes')
+        self.stop_on_collision = self._switch('stop_on_collision')
+        self.write_figures = self._switch('figures')
         if not self.unmapped_boxes:
             self.world = self.world.without_unmapped_boxes()
         try:
@@ -230,7 +230,7 @@ class MissionMonitor(Node):
         self.outcome: str | None = None
         self.end_time = 0.0
         self.last_progress = -1e9
-        self.laps = bool(p('laps').value)
+        self.laps = self._switch('laps')
         self.lap_goals = np.zeros((0, 2))
         self.leg = 0                      # index of the current leg's end in lap_goals
         self.legs_completed = 0
@@ -268,6 +268,13 @@ class MissionMonitor(Node):
     def _declare(self, name: str, default, description: str) -> None:
         # dynamic typing: a launch argument '150' arrives as an integer where 150.0 is meant
         self.declare_parameter(name, default, ParameterDescriptor(description=description, dynamic_typing=True))
+
+    def _switch(self, name: str) -> bool:
+        """Return a true/false parameter; ValueError naming it otherwise (dynamic typing: bool('no') is True)."""
+        value = self.get_parameter(name).value
+        if not isinstance(value, bool):
+            raise ValueError(f'parameter {name}: must be true or false, got {value!r}')
+        return value
 
     def now_s(self) -> float:
         """Return the current ROS time [s] (sim time under use_sim_time)."""
@@ -558,7 +565,7 @@ class MissionMonitor(Node):
                   f'states={self.states_received}' + (f'  laps={self.laps_completed():.2f}' if self.laps else ''),
                   flush=True)
         wall_timeout = float(self.get_parameter('wall_timeout').value)
-        if self.collisions > 0 and bool(self.get_parameter('stop_on_collision').value):
+        if self.collisions > 0 and self.stop_on_collision:
             self.outcome = 'collision'
         elif not self.laps and distance <= float(self.get_parameter('goal_tolerance').value):
             self.outcome = 'goal_reached'
@@ -670,7 +677,7 @@ class MissionMonitor(Node):
         self.out_dir.mkdir(parents=True, exist_ok=True)
         summary = self.summary()
         (self.out_dir / 'summary.json').write_text(json.dumps(summary, indent=2))
-        if bool(self.get_parameter('figures').value):
+        if self.write_figures:
             from formation_sim import mission_figures
             mission_figures.write_figures(self.out_dir, self.world, self.trajectories, self.global_paths,
                                           self.local_paths, self.replan_points, self.samples,

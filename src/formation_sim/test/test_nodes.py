@@ -335,8 +335,9 @@ def test_mission_monitor_starts_without_a_goal_parameter_and_rejects_a_bad_one(t
     assert 'not initialized' not in err and 'Traceback' not in err, err[-2000:]
     bad = run_node('formation_sim.mission_monitor_node', '-p', 'world:=office_door_opens', '-p', 'goal:=[1.0, nan]')
     assert bad.returncode == 2 and 'parameter goal' in one_line(bad.stderr)
-    bad = run_node('formation_sim.mission_monitor_node', '-p', 'world:=office_door_opens', '-p', 'unmapped_boxes:=maybe')
-    assert bad.returncode == 2 and 'parameter unmapped_boxes' in one_line(bad.stderr)
+    for switch in ('unmapped_boxes', 'laps', 'stop_on_collision', 'figures'):  # bool('maybe') would be True
+        bad = run_node('formation_sim.mission_monitor_node', '-p', 'world:=office_door_opens', '-p', f'{switch}:=maybe')
+        assert bad.returncode == 2 and f'parameter {switch}: must be true or false' in one_line(bad.stderr)
 
 
 def test_leader_cycle_ends_are_the_publishers_source_timestamps():

@@ -26,8 +26,8 @@ from scipy.stats import chi2
 
 from formation_control.core.se2 import wrap_angle
 from formation_localization.core.features import LINE, FeatureSet, StochasticMap
-from formation_localization.core.measurement import (features_in_parent_frame, linearized_measurement,
-                                                     robot_poses_and_jacobians)
+from formation_localization.core.measurement import (features_in_parent_frame, features_in_robot_frame,
+                                                     linearized_measurement, robot_poses_and_jacobians)
 
 IC_PROBABILITY = 0.99  # individual gate confidence [1]
 JC_PROBABILITY = 0.99  # joint gate confidence [1]
@@ -142,16 +142,33 @@ def _segment_overlap(obs: Observations, cand_obs: np.ndarray, cand_feat: np.ndar
 
 def _coarse_pairs(x_r: np.ndarray, stochastic_map: StochasticMap, obs: Observations
                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Return (obs, feature) index pairs of equal type that pass a cheap distance pre-gate in B."""
+    """Return (obs, feature) index pairs of equal type that pass a cheap distance pre-gate in the observing
+    robot's frame (where the Mahalanobis test compares them too, h of paper eq. 5).
+
+    Not in B: a line's (rho, alpha) in B moves with the robot's heading error times the lever arm from
+    B's origin, so far from it a small heading error fails any fixed gate. Session 21, the 250 m loop's
+    soak recording at x ~ 60 m: a follower's estimated heading 0.04 rad off (1 sigma 0.017) moved its
+    view of the wall 0.7 m away by 1.57 m in rho_B (past the origin: rho flipped sign), every one of its
+    observations lost its pairing, and its estimate drifted 0.9 m off on odometry alone. In the robot's
+    frame the heading error turns a line but does not move its distance to the robot.
+    """
     mp = stochastic_map.features
+    n, k = len(mp), len(obs)
     poses, _ = robot_poses_and_jacobians(x_r)
-    in_b, _, _ = features_in_parent_frame(poses[obs.robot], obs.features.types, obs.features.params)
-    same = obs.features.types[:, None] == mp.types[None, :]
-    diff = in_b[:, None, :] - mp.params[None, :, :]
+    m = poses.shape[0]
+    h, _, _ = features_in_robot_frame(np.repeat(poses, n, axis=0), np.tile(mp.types, m), np.tile(mp.params, (m, 1)))
+    pred = h.reshape(m, n, 2)[obs.robot]  # (k, n, 2): each map feature as the observing robot would see it
+    diff = obs.features.params[:, None, :] - pred
     ln = obs.features.types == LINE
-    diff[ln, :, 1] = wrap_angle(diff[ln, :, 1])
-    near = np.where(ln[:, None], (np.abs(diff[..., 0]) < COARSE_GATE[0]) & (np.abs(diff[..., 1]) < COARSE_GATE[1]),
-                    np.hypot(diff[..., 0], diff[..., 1]) < COARSE_GATE[0])
+    # A line near the robot has two almost equal forms (rho, alpha) and (-rho, alpha + pi): the closer one.
+    d_rho, d_alpha = diff[..., 0], wrap_angle(diff[..., 1])
+    flip = np.abs(wrap_angle(d_alpha - np.pi)) < np.abs(d_alpha)
+    d_rho = np.where(flip, obs.features.params[:, None, 0] + pred[..., 0], d_rho)
+    d_alpha = np.where(flip, wrap_angle(d_alpha - np.pi), d_alpha)
+    line_near = (np.abs(d_rho) < COARSE_GATE[0]) & (np.abs(d_alpha) < COARSE_GATE[1])
+    point_near = np.hypot(diff[..., 0], diff[..., 1]) < COARSE_GATE[0]
+    same = obs.features.types[:, None] == mp.types[None, :]
+    near = np.where(ln[:, None], line_near, point_near)
     return np.nonzero(same & near)
 
 
