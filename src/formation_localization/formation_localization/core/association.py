@@ -153,7 +153,7 @@ def _coarse_pairs(x_r: np.ndarray, stochastic_map: StochasticMap, obs: Observati
     frame the heading error turns a line but does not move its distance to the robot.
     """
     mp = stochastic_map.features
-    n, k = len(mp), len(obs)
+    n = len(mp)
     poses, _ = robot_poses_and_jacobians(x_r)
     m = poses.shape[0]
     h, _, _ = features_in_robot_frame(np.repeat(poses, n, axis=0), np.tile(mp.types, m), np.tile(mp.params, (m, 1)))
