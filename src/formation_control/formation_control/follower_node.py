@@ -29,7 +29,7 @@ from formation_control.core.safety import (GuardState, base_speed, carry_points,
 from formation_control.core.spring_damper import Formation, MovingMemory, cap_norm, follower_step, moving_points
 from formation_control.core.state_check import StateRejected, check_formation_state
 from formation_control.ros_common import (COMMAND_QOS, DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, SCAN_QOS,
-                                          STATE_QOS, WARN_THROTTLE, ConfigError, declare,
+                                          STREAM_QOS, WARN_THROTTLE, ConfigError, declare,
                                           declare_controller_params, declare_formation_frame, diagnostic_array,
                                           checked_path, run, stamp_seconds, twist)
 from formation_control.node_runtime import StartupTimeline
@@ -132,10 +132,10 @@ class FollowerNode(Node):
 
         self._cmd_pub = self.create_publisher(Twist, cmd_topic or f'/{self._robot_id}/cmd_vel', COMMAND_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
-        self.create_subscription(FormationState, state_topic, self._on_state, STATE_QOS)
+        self.create_subscription(FormationState, state_topic, self._on_state, STREAM_QOS)
         self.create_subscription(LaserScan, scan_topic or f'/{self._robot_id}/scan', self._on_scan, SCAN_QOS)
         if path_topic:
-            self.create_subscription(Path, path_topic, self._on_path, STATE_QOS)
+            self.create_subscription(Path, path_topic, self._on_path, STREAM_QOS)
         self.create_timer(self._dt, self._on_control_tick)
         self.create_timer(DIAGNOSTICS_PERIOD, self._on_diagnostics_tick)
         self._startup = StartupTimeline(self, ('first_tick', 'first_state', 'first_scan'))

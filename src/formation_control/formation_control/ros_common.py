@@ -21,6 +21,13 @@ from formation_control.core.spring_damper import SpringDamperParams
 # Formation state, paths, commands: reliable, a short queue (the newest matters, none may be corrupted).
 STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
 COMMAND_QOS = STATE_QOS
+# A follower's view of the 4 Hz state and path-ahead streams: best effort, keep last 5. Over a lossy link
+# (tests/test_two_hosts.py, 10 % loss) a reliable reader delivers in order, so one lost sample held every
+# later one back until the writer's next heartbeat repaired it: states reached the followers' host in
+# bursts, up to 2.5-3.5 s apart (p99 of the gaps 2.1-2.5 s, session 22), the followers stopped on their
+# 1 s stale timeout again and again, in the door too. A repaired old state is stale anyway; best effort
+# hands over the next one 0.25 s later (a reliable writer serves a best-effort reader).
+STREAM_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=5)
 # The latched global plan (formation_planning MAP_QOS): a leader started late still gets it.
 PLAN_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                       history=HistoryPolicy.KEEP_LAST, depth=1)

@@ -47,6 +47,8 @@ def harness():
     reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     h = {'node': node, 'proc': proc, 'cmds': [], 'diag': []}
     h['state_pub'] = node.create_publisher(FormationState, '/formation/state', reliable)
+    h['best_effort_state_pub'] = node.create_publisher(FormationState, '/formation/state',
+                                                       QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
     h['scan_pub'] = node.create_publisher(LaserScan, '/robot1/scan', qos_profile_sensor_data)
     node.create_subscription(Twist, '/robot1/cmd_vel',
                              lambda m: h['cmds'].append((time.monotonic(), m.linear.x, m.angular.z)), reliable)
@@ -93,8 +95,8 @@ def _scan(node):
     return msg
 
 
-def _drive(h, seconds: float, publish_state=True, **state_kwargs):
-    """Publish scans (and states) at 10 Hz for seconds while spinning the probe."""
+def _drive(h, seconds: float, publish_state=True, state_pub='state_pub', **state_kwargs):
+    """Publish scans (and states, by h[state_pub]) at 10 Hz for seconds while spinning the probe."""
     node = h['node']
     t_end = time.monotonic() + seconds
     next_pub = 0.0
@@ -103,7 +105,7 @@ def _drive(h, seconds: float, publish_state=True, **state_kwargs):
         if now >= next_pub:
             h['scan_pub'].publish(_scan(node))
             if publish_state:
-                h['state_pub'].publish(_state(node, now, **state_kwargs))
+                h[state_pub].publish(_state(node, now, **state_kwargs))
             next_pub = now + 0.1
         rclpy.spin_once(node, timeout_sec=0.02)
 
@@ -176,3 +178,16 @@ def test_far_slot_behind_commands_stay_in_limits_and_never_reverse(harness):
     assert np.all(np.abs(cmds[:, 2]) <= W_MAX + 1e-9)
     late = cmds[cmds[:, 0] > cmds[-1, 0] - 1.5]
     assert np.all(late[:, 1] == 0.0) and np.all(np.abs(late[:, 2]) <= 0.3 + 1e-9) and np.any(late[:, 2] != 0.0)
+
+
+def test_the_follower_takes_the_state_from_a_best_effort_writer(harness):
+    # Its state reader is best effort (ros_common.STREAM_QOS): over a lossy link a reliable reader held
+    # every state behind a lost one until its repair (seconds). A reliable reader would not match this
+    # best-effort writer at all, and the follower would stay stopped on a stale state.
+    _wait_until_running(harness)
+    _drive(harness, STALE_TIMEOUT + MARGIN, publish_state=False)
+    harness['cmds'].clear()
+    _drive(harness, 3.0, state_pub='best_effort_state_pub')
+    cmds = np.array(harness['cmds'])
+    assert cmds.shape[0] >= 20
+    assert np.any(np.abs(cmds[-10:, 1]) > 0.05), cmds[-10:]

@@ -52,7 +52,10 @@ from formation_sim.paths import resolve_world_path
 
 SCAN_QOS = qos_profile_sensor_data
 STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Commands: best effort, keep last 5, as a base takes them: the newest counts. Over a lossy link a reliable
+# reader holds every command behind a lost one until its repair (seconds; the follower's state did so in
+# tests/test_two_hosts.py), and the base would stop on its cmd_timeout meanwhile, then replay stale ones.
+COMMAND_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
 CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)  # matches rclpy's best-effort clock sub
 COUNT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
