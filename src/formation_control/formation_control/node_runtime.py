@@ -9,6 +9,7 @@ real bugs and propagate.
 """
 from __future__ import annotations
 
+import functools
 import os
 import sys
 import threading
@@ -112,17 +113,14 @@ def start_malloc_trim(environ: dict | None = None) -> threading.Thread | None:
     return _every(period, release_freed_heap, 'malloc_trim')
 
 
-_MALLOC_TRIM: list = []  # glibc's malloc_trim, looked up once ([None] where there is no glibc)
-
-
+@functools.cache
 def _malloc_trim():
-    if not _MALLOC_TRIM:
-        try:
-            import ctypes
-            _MALLOC_TRIM.append(ctypes.CDLL('libc.so.6').malloc_trim)
-        except (OSError, AttributeError):
-            _MALLOC_TRIM.append(None)
-    return _MALLOC_TRIM[0]
+    """glibc's malloc_trim, looked up once; None where there is no glibc."""
+    try:
+        import ctypes
+        return ctypes.CDLL('libc.so.6').malloc_trim
+    except (OSError, AttributeError):
+        return None
 
 
 def release_freed_heap() -> bool:

@@ -27,7 +27,8 @@ from scipy.stats import chi2
 from formation_control.core.se2 import wrap_angle
 from formation_localization.core.features import LINE, FeatureSet, StochasticMap
 from formation_localization.core.measurement import (features_in_parent_frame, features_in_robot_frame,
-                                                     linearized_measurement, robot_poses_and_jacobians)
+                                                     linearized_measurement, other_line_form_is_closer,
+                                                     robot_poses_and_jacobians)
 
 IC_PROBABILITY = 0.99  # individual gate confidence [1]
 JC_PROBABILITY = 0.99  # joint gate confidence [1]
@@ -158,16 +159,14 @@ def _coarse_pairs(x_r: np.ndarray, stochastic_map: StochasticMap, obs: Observati
     m = poses.shape[0]
     h, _, _ = features_in_robot_frame(np.repeat(poses, n, axis=0), np.tile(mp.types, m), np.tile(mp.params, (m, 1)))
     pred = h.reshape(m, n, 2)[obs.robot]  # (k, n, 2): each map feature as the observing robot would see it
-    diff = obs.features.params[:, None, :] - pred
     ln = obs.features.types == LINE
-    # A line near the robot has two almost equal forms (rho, alpha) and (-rho, alpha + pi): the closer one.
-    d_rho, d_alpha = diff[..., 0], wrap_angle(diff[..., 1])
-    flip = np.abs(wrap_angle(d_alpha - np.pi)) < np.abs(d_alpha)
-    d_rho = np.where(flip, obs.features.params[:, None, 0] + pred[..., 0], d_rho)
-    d_alpha = np.where(flip, wrap_angle(d_alpha - np.pi), d_alpha)
-    line_near = (np.abs(d_rho) < COARSE_GATE[0]) & (np.abs(d_alpha) < COARSE_GATE[1])
-    point_near = np.hypot(diff[..., 0], diff[..., 1]) < COARSE_GATE[0]
     same = obs.features.types[:, None] == mp.types[None, :]
+    flip = same & ln[:, None] & other_line_form_is_closer(pred[..., 1], obs.features.params[:, None, 1])
+    pred[flip] = np.stack([-pred[flip, 0], pred[flip, 1] + np.pi], axis=1)
+    diff = obs.features.params[:, None, :] - pred
+    diff[ln, :, 1] = wrap_angle(diff[ln, :, 1])
+    line_near = (np.abs(diff[..., 0]) < COARSE_GATE[0]) & (np.abs(diff[..., 1]) < COARSE_GATE[1])
+    point_near = np.hypot(diff[..., 0], diff[..., 1]) < COARSE_GATE[0]
     near = np.where(ln[:, None], line_near, point_near)
     return np.nonzero(same & near)
 

@@ -135,6 +135,16 @@ def implicit_measurement(h: np.ndarray, y_e: np.ndarray, types: np.ndarray) -> n
     return f
 
 
+def other_line_form_is_closer(predicted_alpha: np.ndarray, observed_alpha: np.ndarray) -> np.ndarray:
+    """Return where a predicted line's other form (-rho, alpha + pi) is closer in angle to the observed one.
+
+    A line passing near the robot's origin has two almost equal representations; comparing with
+    the closer one keeps a small rho from turning into a pi residual.
+    """
+    d_alpha = wrap_angle(np.asarray(observed_alpha, dtype=float) - np.asarray(predicted_alpha, dtype=float))
+    return np.abs(wrap_angle(d_alpha - np.pi)) < np.abs(d_alpha)
+
+
 def linearized_measurement(x_r: np.ndarray, robot_index: np.ndarray, types: np.ndarray,
                            map_params: np.ndarray, y_e: np.ndarray, normal_angles: np.ndarray | None = None
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -147,13 +157,10 @@ def linearized_measurement(x_r: np.ndarray, robot_index: np.ndarray, types: np.n
     robot_index = np.asarray(robot_index, dtype=int).reshape(-1)
     poses, dpose = robot_poses_and_jacobians(x_r)
     h, hp, gf = features_in_robot_frame(poses[robot_index], types, map_params, normal_angles)
-    # A line passing near the robot's origin has two almost equal representations
-    # (rho, alpha) and (-rho, alpha + pi); use the one closest to the observation so a
-    # small rho never turns into a pi residual.
+    # The line form closer to the observation (other_line_form_is_closer).
     ln = np.nonzero(np.asarray(types).reshape(-1) == LINE)[0]
     if ln.size:
-        y_a = np.asarray(y_e, dtype=float).reshape(-1, 2)[ln, 1]
-        flip = np.abs(wrap_angle(y_a - h[ln, 1] - np.pi)) < np.abs(wrap_angle(y_a - h[ln, 1]))
+        flip = other_line_form_is_closer(h[ln, 1], np.asarray(y_e, dtype=float).reshape(-1, 2)[ln, 1])
         if np.any(flip):
             f = ln[flip]
             h[f, 0] = -h[f, 0]
